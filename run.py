@@ -1,0 +1,106 @@
+"""Vectorize an image: ``python run.py [key=value ...]`` (Hydra overrides).
+
+Composes the config, runs the method's graph of cached stages and writes what the user
+looks at into the run folder (``hydra.run.dir``); prints the path of the main result.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent
+SAMPLE = REPO / "data" / "astronaut.png"
+MAX_PATHS = 4096
+
+log = logging.getLogger("layervec")
+
+
+def check_settings(cfg) -> None:
+    """Reject top-level settings that make no sense, with a one-line reason."""
+    from pipeline import UserError
+
+    num_paths = cfg.get("num_paths")
+    if not isinstance(num_paths, int) or isinstance(num_paths, bool) or not 1 <= num_paths <= MAX_PATHS:
+        raise UserError(f"num_paths must be an integer from 1 to {MAX_PATHS}, got {num_paths!r}")
+    if not isinstance(cfg.seed, int) or isinstance(cfg.seed, bool):
+        raise UserError(f"seed must be an integer, got {cfg.seed!r}")
+
+
+def cache_root(cfg) -> Path:
+    return Path(cfg.cache_dir).expanduser().absolute() if cfg.cache_dir else REPO / "cache"
+
+
+def execute(cfg, run_dir: Path) -> dict:
+    """Run the method declared in ``cfg.method`` and fill ``run_dir``; return the metrics."""
+    from omegaconf import OmegaConf
+
+    from pipeline.cache import Cache
+    from pipeline.graph import Graph
+
+    start = time.perf_counter()
+    if cfg.input is None:
+        cfg.input = str(SAMPLE)
+    check_settings(cfg)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    cache = Cache(cache_root(cfg), lock_mode=cfg.cache.lock, stale_seconds=cfg.cache.stale_seconds)
+    graph = Graph.from_config(cfg.method.stages, cfg, cache)
+    lineage = graph.run()
+    metrics = graph.report(run_dir)
+    metrics["seconds"] = {name: round(record.compute_seconds, 4) for name, record in lineage.items()}
+    metrics["seconds"]["total"] = round(sum(r.compute_seconds for r in lineage.values()), 4)
+    metrics["seconds"]["this_run"] = round(time.perf_counter() - start, 4)
+    metrics["method"] = cfg.method.name
+    (run_dir / "lineage.json").write_text(json.dumps(graph.lineage_json(), indent=1))
+    (run_dir / "metrics.json").write_text(json.dumps(metrics, indent=1))
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    return metrics
+
+
+def _main():
+    import hydra
+    from hydra.core.hydra_config import HydraConfig
+
+    @hydra.main(version_base="1.3", config_path="conf", config_name="config")
+    def main(cfg) -> None:
+        run_dir = Path(HydraConfig.get().runtime.output_dir)
+        execute(cfg, run_dir)
+        result = run_dir / "final.svg"
+        print(result if result.exists() else run_dir)
+
+    main()
+
+
+def _one_line(error: BaseException) -> str:
+    text = str(error).strip().splitlines()
+    return text[0] if text else type(error).__name__
+
+
+def cli() -> int:
+    # Let errors reach us instead of Hydra's multi-line report, so that a bad input or
+    # option is one line on stderr and exit status 2.
+    os.environ["HYDRA_FULL_ERROR"] = "1"
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from pipeline import UserError
+
+    try:
+        _main()
+    except UserError as error:
+        print(f"error: {_one_line(error)}", file=sys.stderr)
+        return 2
+    except (HydraException, OmegaConfBaseException) as error:
+        print(f"error: {_one_line(error)} (see python run.py --help)", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(cli())

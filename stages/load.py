@@ -1,0 +1,133 @@
+"""Step 0: read the input raster and fit it to the canvas.
+
+Output artifact: ``image``, float32 (H, W, 3) RGB in [0, 1], long side ``size`` pixels.
+"""
+from __future__ import annotations
+
+import logging
+import warnings
+from pathlib import Path
+
+import cv2
+import numpy as np
+from PIL import Image, ImageOps, UnidentifiedImageError
+
+from pipeline import Stage, UserError
+from pipeline.hashing import hash_array
+from stages.images import save_png
+
+log = logging.getLogger(__name__)
+
+MIN_SIDE = 8  # pixels; anything smaller has no structure to vectorize
+MAX_PIXELS = 100_000_000  # about 10000 x 10000; beyond that the header is likely absurd
+MAX_CANVAS = 4096
+
+
+def _parse_colour(value) -> np.ndarray:
+    colour = np.asarray(value, dtype=np.float64).reshape(-1)
+    if colour.shape != (3,) or not np.all((colour >= 0) & (colour <= 1)):
+        raise UserError(f"background must be three numbers in [0, 1], got {value!r}")
+    return colour
+
+
+def decode(path: str | Path, background=(1.0, 1.0, 1.0)) -> np.ndarray:
+    """Decode any raster PIL reads into float64 RGB (H, W, 3) in [0, 1].
+
+    Alpha is composited over ``background``; grayscale, palette and 16-bit images are
+    converted. Raises ``UserError`` with a one-line reason for anything unusable.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise UserError(f"input {str(path)!r} does not exist; pass input=PATH to an image file")
+    if path.is_dir():
+        raise UserError(f"input {str(path)!r} is a directory, not an image file")
+    if path.stat().st_size == 0:
+        raise UserError(f"input {str(path)!r} is an empty file")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", Image.DecompressionBombWarning)
+            with Image.open(path) as image:
+                width, height = image.size
+                if width * height > MAX_PIXELS:
+                    raise UserError(
+                        f"input {str(path)!r} declares {width}x{height} pixels, more than the {MAX_PIXELS:,} allowed; "
+                        "downscale it first"
+                    )
+                if min(width, height) < MIN_SIDE:
+                    raise UserError(f"input {str(path)!r} is {width}x{height} pixels; at least {MIN_SIDE} px per side needed")
+                image.load()
+                image = ImageOps.exif_transpose(image)
+                pixels = _to_rgba(image)
+    except UserError:
+        raise
+    except (UnidentifiedImageError, Image.DecompressionBombError, Image.DecompressionBombWarning) as error:
+        raise UserError(f"input {str(path)!r} is not a readable image ({type(error).__name__})") from error
+    except (OSError, SyntaxError, ValueError, EOFError) as error:
+        raise UserError(f"input {str(path)!r} is damaged or truncated ({error})") from error
+    rgb, alpha = pixels[..., :3], pixels[..., 3:]
+    return rgb * alpha + _parse_colour(background) * (1.0 - alpha)
+
+
+def _to_rgba(image: Image.Image) -> np.ndarray:
+    """Float64 RGBA in [0, 1] from any PIL mode, keeping 16-bit precision."""
+    if image.mode in ("I;16", "I;16B", "I;16L", "I", "F"):
+        values = np.asarray(image, dtype=np.float64)
+        scale = 65535.0 if image.mode.startswith("I;16") or values.max(initial=0) > 255 else 255.0
+        gray = np.clip(values / scale, 0.0, 1.0)
+        return np.dstack([gray, gray, gray, np.ones_like(gray)])
+    if image.mode in ("RGBA", "LA", "PA") or (image.mode == "P" and "transparency" in image.info):
+        image = image.convert("RGBA")
+    elif image.mode != "RGB":
+        image = image.convert("RGB")
+    array = np.asarray(image)
+    if array.dtype == np.uint16:
+        array = array / 65535.0
+    else:
+        array = array / 255.0
+    if array.shape[-1] == 3:
+        array = np.dstack([array, np.ones(array.shape[:2])])
+    return array.astype(np.float64)
+
+
+def fit_canvas(rgb: np.ndarray, size: int) -> np.ndarray:
+    """Resize so that the long side is ``size`` pixels, keeping the aspect ratio."""
+    height, width = rgb.shape[:2]
+    scale = size / max(height, width)
+    new_w, new_h = max(1, round(width * scale)), max(1, round(height * scale))
+    if (new_w, new_h) == (width, height):
+        return rgb.astype(np.float32)
+    interpolation = cv2.INTER_AREA if scale < 1 else cv2.INTER_CUBIC
+    resized = cv2.resize(rgb.astype(np.float32), (new_w, new_h), interpolation=interpolation)
+    return np.clip(resized, 0.0, 1.0)
+
+
+class LoadImage(Stage):
+    """Decode ``path`` and fit it to a canvas whose long side is ``size`` pixels."""
+
+    VERSION = 1
+    LIBRARIES = ("pillow", "opencv-contrib-python-headless")
+
+    def __init__(self, path: str, size: int = 512, background=(1.0, 1.0, 1.0)):
+        if not isinstance(size, int) or isinstance(size, bool) or not (MIN_SIDE <= size <= MAX_CANVAS):
+            raise UserError(f"canvas.size must be an integer from {MIN_SIDE} to {MAX_CANVAS}, got {size!r}")
+        self.path, self.size, self.background = str(path), size, _parse_colour(background)
+        self._decoded: np.ndarray | None = None
+
+    def _pixels(self) -> np.ndarray:
+        if self._decoded is None:
+            self._decoded = decode(self.path, self.background)
+        return self._decoded
+
+    def fingerprint(self) -> str:
+        # The key follows the decoded pixels, not the file name or its bytes.
+        return hash_array(self._pixels())
+
+    def run(self) -> dict:
+        image = fit_canvas(self._pixels(), self.size)
+        return {"image": image, "source_shape": list(self._pixels().shape[:2])}
+
+    def report(self, artifact: dict, run_dir: Path) -> dict:
+        save_png(artifact["image"], run_dir / "input.png")
+        height, width = artifact["image"].shape[:2]
+        return {"canvas": {"width": width, "height": height}}
+

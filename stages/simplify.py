@@ -1,0 +1,139 @@
+"""Step 1: progressive simplification -> the simplified image sequence.
+
+Every simplifier takes the loaded ``image`` and returns ``levels``, float32
+(L, H, W, 3) in [0, 1]: ``levels[0]`` is the input itself, the last the simplest.
+Lengths in the parameters are given for a 512 px canvas and scaled to the image.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+from skimage.segmentation import slic
+
+from pipeline import Stage, UserError
+from stages.images import length_scale, save_png, total_variation
+
+
+class Simplifier(Stage):
+    LIBRARIES = ("numpy", "opencv-contrib-python-headless", "scikit-image")
+
+    def simplify(self, image: np.ndarray) -> list[np.ndarray]:
+        """Return the simplified levels L1.. for ``image`` (float32 RGB in [0, 1])."""
+        raise NotImplementedError
+
+    def run(self, image: dict) -> dict:
+        source = image["image"]
+        levels = [source] + [np.clip(level, 0.0, 1.0).astype(source.dtype) for level in self.simplify(source)]
+        return {"levels": np.stack(levels)}
+
+    def report(self, artifact: dict, run_dir: Path) -> dict:
+        for index, level in enumerate(artifact["levels"]):
+            save_png(level, run_dir / "levels" / f"level_{index}.png")
+        return {"num_levels": len(artifact["levels"]),
+                "level_total_variation": [round(total_variation(level), 6) for level in artifact["levels"]]}
+
+
+def _positive_list(name: str, values, kind=float) -> list:
+    values = list(values)
+    if not values or any(not isinstance(v, (int, float)) or v <= 0 for v in values):
+        raise UserError(f"{name} must be a non-empty list of positive numbers, got {values!r}")
+    return [kind(v) for v in values]
+
+
+class NoSimplifier(Simplifier):
+    """The ablation 'without the sequence': only L0."""
+
+    VERSION = 1
+
+    def simplify(self, image):
+        return []
+
+
+class GaussianSimplifier(Simplifier):
+    """Gaussian blur with growing kernels (the paper's ablation).
+
+    ``kernel_sizes`` are in pixels at 512 px; each becomes the standard deviation that
+    OpenCV pairs with a kernel of that size, 0.3 * ((k - 1) / 2 - 1) + 0.8, scaled to the
+    canvas (an even size such as 2 has no centred kernel, its sigma is still defined).
+    """
+
+    VERSION = 1
+
+    def __init__(self, kernel_sizes=(2, 6, 10, 14)):
+        self.kernel_sizes = _positive_list("simplifier.kernel_sizes", kernel_sizes)
+
+    def simplify(self, image):
+        scale = length_scale(image)
+        sigmas = [(0.3 * ((k - 1) * 0.5 - 1) + 0.8) * scale for k in self.kernel_sizes]
+        return [cv2.GaussianBlur(image, (0, 0), sigmaX=s, sigmaY=s, borderType=cv2.BORDER_REFLECT) for s in sigmas]
+
+
+class BilateralSimplifier(Simplifier):
+    """Bilateral filtering with growing (diameter, sigma_color, sigma_space).
+
+    ``diameters`` and ``sigma_space`` in pixels at 512 px; ``sigma_color`` in 8-bit units.
+    """
+
+    VERSION = 1
+
+    def __init__(self, diameters=(10, 15, 20, 25), sigma_color=(100, 150, 200, 250), sigma_space=(100, 150, 200, 250)):
+        self.diameters = _positive_list("simplifier.diameters", diameters)
+        self.sigma_color = _positive_list("simplifier.sigma_color", sigma_color)
+        self.sigma_space = _positive_list("simplifier.sigma_space", sigma_space)
+        if not len(self.diameters) == len(self.sigma_color) == len(self.sigma_space):
+            raise UserError("simplifier.diameters, sigma_color and sigma_space must have the same length")
+
+    def simplify(self, image):
+        scale = length_scale(image)
+        return [
+            cv2.bilateralFilter(image, max(1, round(d * scale)), sc / 255.0, ss * scale)
+            for d, sc, ss in zip(self.diameters, self.sigma_color, self.sigma_space)
+        ]
+
+
+class SlicSimplifier(Simplifier):
+    """SLIC superpixels, each filled with its mean colour; fewer superpixels per level."""
+
+    VERSION = 1
+
+    def __init__(self, num_segments=(400, 200, 100, 50), compactness: float = 10.0):
+        self.num_segments = _positive_list("simplifier.num_segments", num_segments, int)
+        self.compactness = float(compactness)
+
+    def simplify(self, image):
+        levels = []
+        for count in self.num_segments:
+            labels = slic(image, n_segments=count, compactness=self.compactness, start_label=0, channel_axis=-1)
+            levels.append(mean_colour_fill(image, labels))
+        return levels
+
+
+class L0Simplifier(Simplifier):
+    """L0 gradient minimisation (Xu et al. 2011): flat regions, sharp boundaries.
+
+    ``lambdas`` weight the count of non-zero gradients (larger = flatter); ``kappa`` is
+    the solver's continuation rate.
+    """
+
+    VERSION = 1
+
+    def __init__(self, lambdas=(0.005, 0.01, 0.02, 0.04), kappa: float = 2.0):
+        self.lambdas = _positive_list("simplifier.lambdas", lambdas)
+        if kappa <= 1:
+            raise UserError(f"simplifier.kappa must be > 1, got {kappa!r}")
+        self.kappa = float(kappa)
+
+    def simplify(self, image):
+        # l0Smooth writes into its source buffer, so each call gets its own copy.
+        return [cv2.ximgproc.l0Smooth(image.copy(), None, lam, self.kappa) for lam in self.lambdas]
+
+
+def mean_colour_fill(image: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Replace every labelled region of ``image`` by its mean colour."""
+    flat = labels.reshape(-1)
+    counts = np.bincount(flat)
+    means = np.stack([np.bincount(flat, weights=image[..., c].reshape(-1)) for c in range(image.shape[2])], axis=1)
+    means /= np.maximum(counts, 1)[:, None]
+    return means[labels].astype(image.dtype)
