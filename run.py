@@ -67,7 +67,11 @@ def _main():
     @hydra.main(version_base="1.3", config_path="conf", config_name="config")
     def main(cfg) -> None:
         run_dir = Path(HydraConfig.get().runtime.output_dir)
-        execute(cfg, run_dir)
+        try:
+            execute(cfg, run_dir)
+        except _USER_ERRORS as error:
+            # Hydra reports exceptions raised inside a job at length; SystemExit it leaves alone.
+            _fail(error)
         result = run_dir / "final.svg"
         print(result if result.exists() else run_dir)
 
@@ -79,23 +83,34 @@ def _one_line(error: BaseException) -> str:
     return text[0] if text else type(error).__name__
 
 
-def cli() -> int:
-    # Let errors reach us instead of Hydra's multi-line report, so that a bad input or
-    # option is one line on stderr and exit status 2.
-    os.environ["HYDRA_FULL_ERROR"] = "1"
+def _user_errors() -> tuple[type[BaseException], ...]:
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
     from pipeline import UserError
 
+    return UserError, HydraException, OmegaConfBaseException
+
+
+def _fail(error: BaseException) -> None:
+    from pipeline import UserError
+
+    hint = "" if isinstance(error, UserError) else " (see python run.py --help)"
+    print(f"error: {_one_line(error)}{hint}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+_USER_ERRORS = _user_errors()
+
+
+def cli() -> int:
+    # Errors raised while Hydra composes the config reach us instead of Hydra's multi-line
+    # report, so that a bad option is one line on stderr and exit status 2.
+    os.environ["HYDRA_FULL_ERROR"] = "1"
     try:
         _main()
-    except UserError as error:
-        print(f"error: {_one_line(error)}", file=sys.stderr)
-        return 2
-    except (HydraException, OmegaConfBaseException) as error:
-        print(f"error: {_one_line(error)} (see python run.py --help)", file=sys.stderr)
-        return 2
+    except _USER_ERRORS as error:
+        _fail(error)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

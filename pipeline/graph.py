@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from hydra.errors import InstantiationException
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
@@ -90,8 +91,13 @@ class Graph:
         if node.stage is None:
             try:
                 node.stage = instantiate({"_target_": node.target, **node.params}, _convert_="all")
-            except TypeError as error:
-                raise UserError(f"stage {node.name!r} ({node.target}) rejects its parameters: {error}") from error
+            except InstantiationException as error:
+                # Hydra wraps what the constructor raised; a UserError is the stage's own
+                # one-line reason, anything else means the parameters do not fit it.
+                if isinstance(error.__cause__, UserError):
+                    raise error.__cause__ from None
+                reason = str(error.__cause__ or error).strip().splitlines()[0]
+                raise UserError(f"stage {node.name!r} ({node.target}) rejects its parameters: {reason}") from error
         return node.stage
 
     def _key(self, node: Node) -> str:
@@ -100,7 +106,7 @@ class Graph:
             "stage": node.name,
             "target": node.target,
             "version": type(stage).VERSION,
-            "params": node.params,
+            "params": {k: v for k, v in node.params.items() if k not in type(stage).UNKEYED},
             "inputs": {arg: self.nodes[up].key for arg, up in sorted(node.inputs.items())},
             "fingerprint": stage.fingerprint(),
         }
@@ -110,8 +116,11 @@ class Graph:
     def run(self) -> dict[str, Record]:
         """Decide every node's key and make sure its result is in the cache.
 
-        Data is loaded only for nodes that must be computed (and their inputs).
+        Data is loaded only for nodes that must be computed (and their inputs). Every
+        stage is instantiated first, so bad parameters fail before anything is computed.
         """
+        for node in self.nodes.values():
+            self._instantiate(node)
         for node in self.nodes.values():
             start = time.perf_counter()
             node.key = self._key(node)

@@ -15,6 +15,9 @@ Artifact = dict[str, Any]
 
 class Stage:
     VERSION: int = 1
+    # Parameters that only say where data comes from (a file path); the content they
+    # point at enters the key through ``fingerprint`` instead, so a renamed copy hits.
+    UNKEYED: tuple[str, ...] = ()
 
     def __init__(self, **params: Any) -> None:
         self.params = params

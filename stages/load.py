@@ -4,8 +4,8 @@ Output artifact: ``image``, float32 (H, W, 3) RGB in [0, 1], long side ``size`` 
 """
 from __future__ import annotations
 
+import contextlib
 import logging
-import warnings
 from pathlib import Path
 
 import cv2
@@ -30,6 +30,17 @@ def _parse_colour(value) -> np.ndarray:
     return colour
 
 
+@contextlib.contextmanager
+def _own_size_limit():
+    """Let PIL open any header, so that our limit (checked before decoding) names the size."""
+    previous = Image.MAX_IMAGE_PIXELS
+    Image.MAX_IMAGE_PIXELS = None
+    try:
+        yield
+    finally:
+        Image.MAX_IMAGE_PIXELS = previous
+
+
 def decode(path: str | Path, background=(1.0, 1.0, 1.0)) -> np.ndarray:
     """Decode any raster PIL reads into float64 RGB (H, W, 3) in [0, 1].
 
@@ -44,23 +55,21 @@ def decode(path: str | Path, background=(1.0, 1.0, 1.0)) -> np.ndarray:
     if path.stat().st_size == 0:
         raise UserError(f"input {str(path)!r} is an empty file")
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", Image.DecompressionBombWarning)
-            with Image.open(path) as image:
-                width, height = image.size
-                if width * height > MAX_PIXELS:
-                    raise UserError(
-                        f"input {str(path)!r} declares {width}x{height} pixels, more than the {MAX_PIXELS:,} allowed; "
-                        "downscale it first"
-                    )
-                if min(width, height) < MIN_SIDE:
-                    raise UserError(f"input {str(path)!r} is {width}x{height} pixels; at least {MIN_SIDE} px per side needed")
-                image.load()
-                image = ImageOps.exif_transpose(image)
-                pixels = _to_rgba(image)
+        with _own_size_limit(), Image.open(path) as image:
+            width, height = image.size
+            if width * height > MAX_PIXELS:
+                raise UserError(
+                    f"input {str(path)!r} declares {width}x{height} pixels, more than the {MAX_PIXELS:,} allowed; "
+                    "downscale it first"
+                )
+            if min(width, height) < MIN_SIDE:
+                raise UserError(f"input {str(path)!r} is {width}x{height} pixels; at least {MIN_SIDE} px per side needed")
+            image.load()
+            image = ImageOps.exif_transpose(image)
+            pixels = _to_rgba(image)
     except UserError:
         raise
-    except (UnidentifiedImageError, Image.DecompressionBombError, Image.DecompressionBombWarning) as error:
+    except UnidentifiedImageError as error:
         raise UserError(f"input {str(path)!r} is not a readable image ({type(error).__name__})") from error
     except (OSError, SyntaxError, ValueError, EOFError) as error:
         raise UserError(f"input {str(path)!r} is damaged or truncated ({error})") from error
@@ -106,6 +115,7 @@ class LoadImage(Stage):
 
     VERSION = 1
     LIBRARIES = ("pillow", "opencv-contrib-python-headless")
+    UNKEYED = ("path",)
 
     def __init__(self, path: str, size: int = 512, background=(1.0, 1.0, 1.0)):
         if not isinstance(size, int) or isinstance(size, bool) or not (MIN_SIDE <= size <= MAX_CANVAS):

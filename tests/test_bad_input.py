@@ -1,0 +1,80 @@
+"""Every bad input ends with status 2, one line on stderr naming the problem, cache intact."""
+from __future__ import annotations
+
+import struct
+import zlib
+
+import pytest
+from PIL import Image
+
+from conftest import blocks_image, cache_snapshot, run_cli
+
+
+def _png_header_only(path, width, height):
+    """A PNG whose IHDR declares width x height but that carries one tiny IDAT."""
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 16)) + chunk(b"IEND", b""))
+
+
+def _make(kind, tmp_path):
+    path = tmp_path / f"{kind}.png"
+    if kind == "missing":
+        return [f"input={tmp_path / 'nope.png'}"], "does not exist"
+    if kind == "directory":
+        return [f"input={tmp_path}"], "directory"
+    if kind == "text":
+        path.write_text("this is not an image\n")
+        return [f"input={path}"], "not a readable image"
+    if kind == "truncated":
+        Image.fromarray(blocks_image(64)).save(tmp_path / "full.png")
+        data = (tmp_path / "full.png").read_bytes()
+        path.write_bytes(data[: len(data) // 2])
+        return [f"input={path}"], "truncated"
+    if kind == "empty":
+        path.write_bytes(b"")
+        return [f"input={path}"], "empty"
+    if kind == "tiny":
+        Image.new("RGB", (1, 1), (255, 0, 0)).save(path)
+        return [f"input={path}"], "1x1"
+    if kind == "huge_header":
+        _png_header_only(path, 30000, 30000)
+        return [f"input={path}"], "30000x30000"
+    raise AssertionError(kind)
+
+
+KINDS = ["missing", "directory", "text", "truncated", "empty", "tiny", "huge_header"]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_bad_image_exits_2_with_one_line(kind, tmp_path, cache_dir, image_file):
+    # A good run first, so that there is a cache for the bad one to damage.
+    good = run_cli(f"input={image_file}", "canvas.size=32", "simplifier=gaussian", f"hydra.run.dir={tmp_path / 'good'}", cache=cache_dir)
+    assert good.returncode == 0, good.stderr
+    before = cache_snapshot(cache_dir)
+    overrides, needle = _make(kind, tmp_path)
+    result = run_cli(*overrides, "canvas.size=32", f"hydra.run.dir={tmp_path / 'bad'}", cache=cache_dir)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert needle in lines[0]
+    assert "Traceback" not in result.stderr
+    assert cache_snapshot(cache_dir) == before
+
+
+@pytest.mark.parametrize(
+    "overrides, needle",
+    [
+        (["simplifier=wavelet"], "simplifier"),
+        (["canvas.size=-5"], "canvas.size"),
+        (["num_paths=0"], "num_paths"),
+        (["simplifier.lambdas=[-1]"], "lambdas"),
+    ],
+)
+def test_bad_option_exits_2(overrides, needle, tmp_path, cache_dir, image_file):
+    result = run_cli(f"input={image_file}", *overrides, f"hydra.run.dir={tmp_path / 'bad'}", cache=cache_dir)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], result.stderr
+    assert cache_snapshot(cache_dir) == {}

@@ -1,0 +1,49 @@
+"""Every option of every config group composes and its stage instantiates."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
+
+from conftest import REPO
+
+CONF = REPO / "conf"
+# Groups whose options are Hydra's own machinery rather than stages.
+NOT_STAGES = {"hydra", "experiment"}
+
+
+def group_options():
+    for group in sorted(p for p in CONF.iterdir() if p.is_dir() and p.name not in NOT_STAGES):
+        for option in sorted(group.glob("*.yaml")):
+            yield group.name, option.stem
+
+
+def compose_with(*overrides):
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose(config_name="config", overrides=list(overrides))
+
+
+@pytest.mark.parametrize("group, option", list(group_options()))
+def test_option_composes_and_instantiates(group, option, image_file):
+    cfg = compose_with(f"{group}={option}", f"input={image_file}", "canvas.size=32")
+    for name, spec in cfg.method.stages.items():
+        node = OmegaConf.select(cfg, spec.config)
+        assert node is not None and "_target_" in node, f"{group}={option}: stage {name} has no config"
+        stage = instantiate(node, _convert_="all")
+        assert callable(stage.run)
+
+
+def test_every_group_is_exercised():
+    assert {"simplifier", "method"} <= {group for group, _ in group_options()}
+    assert len([o for g, o in group_options() if g == "simplifier"]) >= 5
+
+
+def test_slurm_preset_composes():
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=["hydra/launcher=slurm"], return_hydra_config=True)
+    assert cfg.hydra.launcher._target_.endswith("SlurmLauncher")
+    assert cfg.hydra.launcher.timeout_min > 0
