@@ -1,0 +1,320 @@
+"""Differentiable rasterizer for closed cubic Bezier paths, in plain PyTorch.
+
+Coverage of a pixel by a path comes from the signed distance ``sd`` of the pixel centre
+to the path's boundary (positive inside, by the fill rule): ``smoothstep((sd + 1) / 2)``,
+a prefilter one pixel wide on either side of the edge. Paths are composited back to front
+with the 'over' rule. Gradients reach control points (through the distances of the
+pixels in the anti-aliasing band) and fills (through compositing).
+
+How it stays fast on a CPU:
+- every cubic segment becomes a polyline of ``SAMPLES`` points;
+- each path is handled only inside its bounding box (plus the 1 px band); all boxes of a
+  scene live in one flat buffer, each box row one pixel wider than the box;
+- the winding number comes from edge crossings per pixel row (scatter-added into the
+  buffer) and one cumulative sum: every row's crossings sum to zero for a closed path, so
+  a single cumsum over the whole flat buffer gives every box's winding at once;
+- the nearest edge is searched without autograd, only over the pixels within 1 px of each
+  edge's box, and the distance is then recomputed with autograd for band pixels only (the
+  gradient of a min is that of its argmin);
+- compositing is an autograd function of its own that walks the paths' boxes and uses the
+  closed form dI/d(alpha_k) = T_k (c_k - I_(k-1)) on the way back.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import torch
+
+SAMPLES = 8  # polyline points per cubic segment
+FILL_RULES = ("nonzero", "evenodd")
+
+
+@dataclass
+class Coverage:
+    """Per-path coverage of a scene, each path inside its own box.
+
+    ``values`` is a flat tensor holding, for path k, an (h_k, w_k + 1) block at
+    ``offsets[k]`` (the last column is scratch); ``boxes[k]`` = (x0, y0, x1, y1) in pixels,
+    empty when the path is off canvas. Values are in [0, 1], differentiable.
+    """
+
+    values: torch.Tensor
+    boxes: list[tuple[int, int, int, int]]
+    offsets: list[int]
+    width: int
+    height: int
+
+    def crop(self, k: int) -> torch.Tensor:
+        """Coverage of path ``k`` inside its box, (h, w)."""
+        x0, y0, x1, y1 = self.boxes[k]
+        h, w = y1 - y0, x1 - x0
+        return self.values[self.offsets[k]: self.offsets[k] + h * (w + 1)].view(h, w + 1)[:, :w]
+
+    def dense(self, k: int) -> torch.Tensor:
+        """Coverage of path ``k`` on the whole canvas, (H, W)."""
+        full = self.values.new_zeros(self.height, self.width)
+        x0, y0, x1, y1 = self.boxes[k]
+        if x1 > x0 and y1 > y0:
+            full[y0:y1, x0:x1] = self.crop(k)
+        return full
+
+    def masks(self) -> torch.Tensor:
+        """All paths' coverage on the canvas, (P, H, W), without gradients."""
+        with torch.no_grad():
+            return torch.stack([self.dense(k) for k in range(len(self.boxes))]) if self.boxes else \
+                self.values.new_zeros(0, self.height, self.width)
+
+
+def _check(points: Sequence[torch.Tensor], ids: Sequence | None) -> None:
+    for k, p in enumerate(points):
+        name = f"path {ids[k] if ids is not None else k}"
+        if p.ndim != 2 or p.shape[-1] != 2 or p.shape[0] < 3 or p.shape[0] % 3:
+            raise ValueError(f"{name}: points must be (3S, 2) with S >= 1 segments, got {tuple(p.shape)}")
+        if not torch.isfinite(p).all():
+            raise ValueError(f"{name}: points contain NaN or infinity")
+
+
+def _polylines(points: Sequence[torch.Tensor]):
+    """Sample all paths; return vertices (E, 2), next-vertex index (E,), path of each (E,)."""
+    device = points[0].device
+    control = torch.cat(list(points))  # (sum 3S, 2)
+    segments = torch.tensor([p.shape[0] // 3 for p in points], device=device)
+    path_of_segment = torch.repeat_interleave(torch.arange(len(points), device=device), segments)
+    segment_start = torch.cumsum(segments, 0) - segments  # first segment of each path
+    local = torch.arange(int(segments.sum()), device=device) - segment_start[path_of_segment]
+    base = 3 * segment_start[path_of_segment]  # first control point of the path
+    count = 3 * segments[path_of_segment]
+    offsets = torch.arange(4, device=device)
+    index = base[:, None] + (3 * local[:, None] + offsets) % count[:, None]  # (nseg, 4)
+    t = torch.arange(SAMPLES, device=device, dtype=control.dtype) / SAMPLES
+    mt = 1 - t
+    basis = torch.stack([mt ** 3, 3 * mt ** 2 * t, 3 * mt * t ** 2, t ** 3], dim=1)  # (K, 4)
+    vertices = torch.einsum("kj,sjd->skd", basis, control[index]).reshape(-1, 2)
+    path_of_vertex = torch.repeat_interleave(path_of_segment, SAMPLES)
+    vertex_count = segments * SAMPLES
+    vertex_start = torch.cumsum(vertex_count, 0) - vertex_count
+    following = torch.arange(vertices.shape[0], device=device) + 1
+    last = vertex_start + vertex_count - 1
+    following[last] = vertex_start
+    return vertices, following, path_of_vertex
+
+
+def _enumerate(counts: torch.Tensor):
+    """For items with ``counts``, return (item of each slot, rank of the slot in its item)."""
+    total = int(counts.sum())
+    owner = torch.repeat_interleave(torch.arange(counts.shape[0], device=counts.device), counts)
+    start = torch.cumsum(counts, 0) - counts
+    rank = torch.arange(total, device=counts.device) - start[owner]
+    return owner, rank
+
+
+def _segment_distance(px, py, ax, ay, bx, by, eps: float = 0.0):
+    ex, ey = bx - ax, by - ay
+    length2 = (ex * ex + ey * ey).clamp_min(1e-12)
+    t = (((px - ax) * ex + (py - ay) * ey) / length2).clamp(0.0, 1.0)
+    dx, dy = px - ax - t * ex, py - ay - t * ey
+    return torch.sqrt(dx * dx + dy * dy + eps)
+
+
+def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule: str = "nonzero",
+             ids: Sequence | None = None) -> Coverage:
+    """Anti-aliased coverage of each closed path, differentiable in ``points`` (pixels).
+
+    Raises ``ValueError`` naming the path (its id from ``ids`` or its index) for NaN or
+    infinite points or fewer than one segment.
+    """
+    if fill_rule not in FILL_RULES:
+        raise ValueError(f"fill_rule must be one of {FILL_RULES}, not {fill_rule!r}")
+    points = list(points)
+    if not points:
+        return Coverage(torch.zeros(0), [], [], width, height)
+    _check(points, ids)
+    device = points[0].device
+    vertices, following, path_of_vertex = _polylines(points)
+    num_paths = len(points)
+
+    with torch.no_grad():
+        v = vertices.detach()
+        ax, ay = v[:, 0], v[:, 1]
+        bx, by = v[following, 0], v[following, 1]
+        # Boxes: the path's extent plus the 1 px band, clipped to the canvas.
+        big = torch.finfo(v.dtype).max
+        lo = torch.full((num_paths, 2), big, dtype=v.dtype, device=device).scatter_reduce(0, path_of_vertex[:, None].expand(-1, 2), v, "amin")
+        hi = torch.full((num_paths, 2), -big, dtype=v.dtype, device=device).scatter_reduce(0, path_of_vertex[:, None].expand(-1, 2), v, "amax")
+        x0 = torch.floor(lo[:, 0] - 1).clamp(0, width).long()
+        y0 = torch.floor(lo[:, 1] - 1).clamp(0, height).long()
+        x1 = torch.ceil(hi[:, 0] + 1).clamp(0, width).long()
+        y1 = torch.ceil(hi[:, 1] + 1).clamp(0, height).long()
+        w = (x1 - x0).clamp_min(0)
+        h = (y1 - y0).clamp_min(0)
+        stride = w + 1
+        size = torch.where(w > 0, h * stride, torch.zeros_like(h))
+        offset = torch.cumsum(size, 0) - size
+        total = int(size.sum())
+
+        px0, py0, pw, ph = x0[path_of_vertex], y0[path_of_vertex], w[path_of_vertex], h[path_of_vertex]
+        pstride, poffset = stride[path_of_vertex], offset[path_of_vertex]
+
+        # Winding: a crossing of the row through pixel centres y + 0.5 at x adds the edge's
+        # direction to the first pixel whose centre lies at or right of x.
+        ymin, ymax = torch.minimum(ay, by), torch.maximum(ay, by)
+        row_start = torch.maximum(torch.ceil(ymin - 0.5).long(), py0)
+        row_end = torch.minimum(torch.ceil(ymax - 0.5).long(), py0 + ph)
+        crossings = (row_end - row_start).clamp_min(0) * (pw > 0)
+        edge, rank = _enumerate(crossings)
+        row = row_start[edge] + rank
+        yc = row.to(v.dtype) + 0.5
+        xa, ya, xb, yb = ax[edge], ay[edge], bx[edge], by[edge]
+        xc = xa + (yc - ya) * (xb - xa) / (yb - ya)
+        column = torch.minimum((torch.ceil(xc - 0.5).long() - px0[edge]).clamp_min(0), pw[edge])
+        direction = torch.where(yb > ya, 1, -1).to(torch.int32)
+        winding = torch.zeros(total + 1, dtype=torch.int32, device=device)
+        winding.index_add_(0, poffset[edge] + (row - py0[edge]) * pstride[edge] + column, direction)
+        winding = torch.cumsum(winding[:total], 0)
+        inside = winding != 0 if fill_rule == "nonzero" else (winding % 2) != 0
+
+        # Pixels within 1 px of each edge (by the edge's box), inside the path's box.
+        col_lo = torch.maximum(torch.ceil(torch.minimum(ax, bx) - 1.5).long(), px0)
+        col_hi = torch.minimum(torch.floor(torch.maximum(ax, bx) + 0.5).long(), px0 + pw - 1)
+        row_lo = torch.maximum(torch.ceil(ymin - 1.5).long(), py0)
+        row_hi = torch.minimum(torch.floor(ymax + 0.5).long(), py0 + ph - 1)
+        nx = (col_hi - col_lo + 1).clamp_min(0)
+        ny = (row_hi - row_lo + 1).clamp_min(0)
+        edge, rank = _enumerate(nx * ny)
+        pcol = col_lo[edge] + rank % nx[edge]
+        prow = row_lo[edge] + torch.div(rank, nx[edge], rounding_mode="floor")
+        distance = _segment_distance(pcol.to(v.dtype) + 0.5, prow.to(v.dtype) + 0.5, ax[edge], ay[edge], bx[edge], by[edge])
+        near = distance < 1.0
+        edge, pcol, prow, distance = edge[near], pcol[near], prow[near], distance[near]
+        flat = poffset[edge] + (prow - py0[edge]) * pstride[edge] + (pcol - px0[edge])
+        nearest = torch.full((total,), float("inf"), dtype=v.dtype, device=device).scatter_reduce(0, flat, distance, "amin")
+        winner = distance == nearest[flat]
+        band = flat[winner]
+        band_edge = edge[winner]
+        band_x = pcol[winner].to(v.dtype) + 0.5
+        band_y = prow[winner].to(v.dtype) + 0.5
+        # Ties (two edges at the same distance) leave duplicates; keep one per pixel.
+        band, order = torch.sort(band, stable=True)
+        keep = torch.ones_like(band, dtype=torch.bool)
+        keep[1:] = band[1:] != band[:-1]
+        order = order[keep]
+        band, band_edge, band_x, band_y = band[keep], band_edge[order], band_x[order], band_y[order]
+        sign = torch.where(inside[band], 1.0, -1.0).to(v.dtype)
+
+    # With autograd: distance of band pixels to their nearest edge.
+    a = vertices[band_edge]
+    b = vertices[following[band_edge]]
+    d = _segment_distance(band_x, band_y, a[:, 0], a[:, 1], b[:, 0], b[:, 1], eps=1e-12)
+    s = ((sign * d + 1.0) * 0.5).clamp(0.0, 1.0)
+    smooth = s * s * (3.0 - 2.0 * s)
+    values = inside.to(v.dtype).index_put((band,), smooth)
+
+    boxes = list(zip(x0.tolist(), y0.tolist(), x1.tolist(), y1.tolist()))
+    boxes = [box if box[2] > box[0] and box[3] > box[1] else (0, 0, 0, 0) for box in boxes]
+    return Coverage(values, boxes, offset.tolist(), width, height)
+
+
+class _Over(torch.autograd.Function):
+    """Composite coverage blocks back to front over a background, 'over' rule."""
+
+    @staticmethod
+    def forward(ctx, values, colours, alphas, background, boxes, offsets):
+        image = background.clone()
+        below = []
+        for k, (x0, y0, x1, y1) in enumerate(boxes):
+            if x1 <= x0 or y1 <= y0:
+                below.append(None)
+                continue
+            h, w = y1 - y0, x1 - x0
+            a = values[offsets[k]: offsets[k] + h * (w + 1)].view(h, w + 1)[:, :w, None] * alphas[k]
+            crop = image[y0:y1, x0:x1]
+            below.append(crop.clone())
+            crop.mul_(1.0 - a).add_(a * colours[k])
+        ctx.save_for_backward(values, colours, alphas)
+        ctx.below, ctx.boxes, ctx.offsets = below, boxes, offsets
+        return image
+
+    @staticmethod
+    def backward(ctx, grad_image):
+        values, colours, alphas = ctx.saved_tensors
+        grad = grad_image.clone()
+        grad_values = torch.zeros_like(values)
+        grad_colours = torch.zeros_like(colours)
+        grad_alphas = torch.zeros_like(alphas)
+        for k in range(len(ctx.boxes) - 1, -1, -1):
+            x0, y0, x1, y1 = ctx.boxes[k]
+            if x1 <= x0 or y1 <= y0:
+                continue
+            h, w = y1 - y0, x1 - x0
+            start = ctx.offsets[k]
+            cov = values[start: start + h * (w + 1)].view(h, w + 1)[:, :w]
+            a = cov[..., None] * alphas[k]
+            g = grad[y0:y1, x0:x1]
+            grad_a = (g * (colours[k] - ctx.below[k])).sum(-1)
+            grad_values[start: start + h * (w + 1)].view(h, w + 1)[:, :w] = grad_a * alphas[k]
+            grad_alphas[k] = (grad_a * cov).sum()
+            grad_colours[k] = (g * a).sum((0, 1))
+            g.mul_(1.0 - a)
+        ctx.below = None
+        return grad_values, grad_colours, grad_alphas, grad, None, None
+
+
+def composite(cov: Coverage, fills: torch.Tensor, background: torch.Tensor | None) -> torch.Tensor:
+    """Composite paths (fills (P, 4) RGBA, clamped to [0, 1]) over ``background``.
+
+    ``background`` is an RGB colour (3,) or image (H, W, 3) in [0, 1]: the result is RGB
+    (H, W, 3). With ``background=None`` the canvas starts transparent and the result is
+    premultiplied RGBA (H, W, 4).
+    """
+    fills = fills.clamp(0.0, 1.0)
+    height, width = cov.height, cov.width
+    if background is None:
+        colours = torch.cat([fills[:, :3], torch.ones_like(fills[:, :1])], dim=1)
+        base = fills.new_zeros(height, width, 4)
+    else:
+        colours = fills[:, :3]
+        background = torch.as_tensor(background, dtype=fills.dtype, device=fills.device)
+        base = background.expand(height, width, 3) if background.ndim == 1 else background
+    if not cov.boxes:
+        return base.clone()
+    return _Over.apply(cov.values, colours, fills[:, 3], base.contiguous(), cov.boxes, cov.offsets)
+
+
+def render(points: Sequence[torch.Tensor], fills: torch.Tensor | Sequence[torch.Tensor], width: int, height: int,
+           background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero", ids: Sequence | None = None) -> torch.Tensor:
+    """Render closed paths (back to front) to an (H, W, 3) image in [0, 1].
+
+    ``points``: per path a (3S, 2) tensor in pixels; ``fills``: (P, 4) RGBA in [0, 1] (or a
+    list of (4,) tensors). See ``composite`` for ``background``.
+    """
+    points = list(points)
+    if not isinstance(fills, torch.Tensor):
+        fills = torch.stack(list(fills)) if len(fills) else torch.zeros(0, 4)
+    if len(points) != fills.shape[0]:
+        raise ValueError(f"{len(points)} paths but {fills.shape[0]} fills")
+    if not torch.isfinite(fills).all():
+        bad = int((~torch.isfinite(fills)).any(1).nonzero()[0])
+        raise ValueError(f"path {ids[bad] if ids is not None else bad}: fill contains NaN or infinity")
+    cov = coverage(points, width, height, fill_rule, ids)
+    return composite(cov, fills, background)
+
+
+def render_scene(scene, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero", paths=None) -> torch.Tensor:
+    """Render a ``vector.scene.Scene`` (or the subset ``paths`` of it) to (H, W, 3)."""
+    paths = scene.paths if paths is None else paths
+    fills = torch.stack([p.fill for p in paths]) if paths else torch.zeros(0, 4)
+    return render([p.points for p in paths], fills, scene.width, scene.height, background, fill_rule,
+                  ids=[p.id for p in paths])
+
+
+def render_layers(scene, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero") -> list[torch.Tensor]:
+    """Renders of the accumulated layers: [layer 0, layers 0-1, ...], each (H, W, 3)."""
+    with torch.no_grad():
+        return [render_scene(scene, background, fill_rule, [p for p in scene.paths if p.layer <= layer])
+                for layer in scene.layers()]
+
+
+def scene_coverage(scene, fill_rule: str = "nonzero") -> Coverage:
+    """Per-path coverage of a scene's paths, in scene order."""
+    return coverage([p.points for p in scene.paths], scene.width, scene.height, fill_rule, [p.id for p in scene.paths])
