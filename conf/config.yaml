@@ -2,6 +2,8 @@
 defaults:
   - method: layered
   - simplifier: l0
+  - segmenter: felzenszwalb
+  - color: dominant
   - _self_
 
 input: null            # image path; null = the bundled sample (data/astronaut.png)
@@ -21,3 +23,31 @@ load:
   path: ${input}
   size: ${canvas.size}
   background: ${canvas.background}
+
+layer_masks:
+  _target_: stages.layer_masks.LayerMasks
+  num_paths: ${num_paths}
+  structure_fraction: 0.5   # share of num_paths the structure layers may use (the release: 0.4)
+  duplicate_iou: 0.7        # IoU above which a mask duplicates one already placed
+  swallow_fraction: 0.5     # share of a smaller placed mask that a larger one may not cover
+  inside_fraction: 0.5      # share of a mask inside a larger one that sends it a layer forward
+
+init_paths:
+  _target_: stages.init_paths.DouglasPeuckerInit
+  epsilon: 5.0              # Douglas-Peucker tolerance, px at 512
+  bridge_width: 3.0         # width of the lines joining a mask's pieces, px at 512
+
+structure:
+  _target_: stages.structure.StructureOptimizer
+  iterations: 50
+  lr_points: 1.0
+  lr_colours: 0.01
+  betas: [0.9, 0.9]
+  eps: 1.0e-6
+  overlap_weight: 2.0e-7    # on the raw pixel sum at 512 x 512 (the paper writes 1e-8)
+  overlap_theta: 0.698      # 178/255: darker than one path at overlap_alpha over white
+  overlap_alpha: 0.3
+  composite_weight: 0.02    # MSE of the full composite against the input
+  colour_low: 0.2           # random mask colours are uniform in [colour_low, 1]
+  seed: ${seed}
+  device: ${device}

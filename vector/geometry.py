@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 from typing import Iterable
 
+import cv2
 import numpy as np
 import torch
 
@@ -35,3 +36,100 @@ def circle_points(cx: float, cy: float, r: float, segments: int = 4) -> torch.Te
         rows += [p0, (p0[0] - handle * math.sin(a), p0[1] + handle * math.cos(a)),
                  (p1[0] + handle * math.sin(b), p1[1] - handle * math.cos(b))]
     return torch.tensor(rows, dtype=torch.float32)
+
+
+def _bridge_pieces(mask: np.ndarray, width: int) -> np.ndarray:
+    """Join the 8-connected pieces of ``mask`` with ``width`` px lines between closest points."""
+    from scipy.spatial import cKDTree
+
+    mask = mask.copy()
+    for _ in range(256):
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        if len(contours) <= 1:
+            break
+        contours = sorted(contours, key=lambda c: -cv2.contourArea(c) - len(c))
+        main = contours[0].reshape(-1, 2)
+        tree = cKDTree(main)
+        best = None
+        for other in contours[1:]:
+            points = other.reshape(-1, 2)
+            distance, index = tree.query(points)
+            k = int(np.argmin(distance))
+            if best is None or distance[k] < best[0]:
+                best = (distance[k], tuple(int(v) for v in main[index[k]]), tuple(int(v) for v in points[k]))
+        cv2.line(mask, best[1], best[2], 1, thickness=width)
+    return mask
+
+
+def _slit_holes(mask: np.ndarray) -> np.ndarray:
+    """Cut every hole open to the outside with a 4-connected 1 px line, so that the outer
+    contour runs around the holes (the mask stays in one piece)."""
+    from scipy import ndimage
+
+    mask = mask.copy()
+    for _ in range(256):
+        empty = mask == 0
+        # Pad with empty pixels: the outside is the component of the padded border.
+        labels = ndimage.label(np.pad(empty, 1, constant_values=True))[0]
+        outside = (labels == labels[0, 0])[1:-1, 1:-1]
+        holes = empty & ~outside
+        if not holes.any():
+            break
+        distance, (rows, cols) = ndimage.distance_transform_edt(~outside, return_indices=True)
+        distance = np.where(holes, distance, np.inf)
+        y, x = np.unravel_index(int(np.argmin(distance)), distance.shape)
+        cv2.line(mask, (int(x), int(y)), (int(cols[y, x]), int(rows[y, x])), 0, thickness=1, lineType=4)
+    return mask
+
+
+def mask_to_polygon(mask: np.ndarray, epsilon: float, bridge_width: int = 3) -> np.ndarray:
+    """One closed polygon (V >= 3, 2) in pixels that outlines a boolean (H, W) mask.
+
+    Pieces are joined by ``bridge_width`` px lines between their closest points, holes are
+    slit open to the outside, the outer boundary is traced and simplified by Douglas-Peucker
+    with tolerance ``epsilon`` px. Vertices sit on boundary pixel centres; those on the
+    canvas border are pushed one pixel beyond it, so a mask that reaches the border covers
+    the border pixels fully. Raises ``ValueError`` for an empty mask.
+    """
+    mask = np.ascontiguousarray(mask, dtype=np.uint8)
+    if not mask.any():
+        raise ValueError("cannot outline an empty mask")
+    height, width = mask.shape
+    mask = _slit_holes(_bridge_pieces(mask, bridge_width))
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    contour = max(contours, key=lambda c: (cv2.contourArea(c), len(c)))
+    polygon = cv2.approxPolyDP(contour, float(epsilon), True).reshape(-1, 2).astype(np.float64)
+    if len(polygon) >= 3 and abs(_signed_area(polygon)) > 0.5:
+        # The trace runs through boundary pixel centres, half a pixel inside the edge.
+        vertices = offset_polygon(polygon, 0.5) + 0.5
+    else:
+        # A sliver or a dot: its minimal box over whole pixels.
+        (cx, cy), (w, h), angle = cv2.minAreaRect(contour.reshape(-1, 2).astype(np.float32))
+        vertices = cv2.boxPoints(((cx, cy), (w + 1.0, h + 1.0), angle)).astype(np.float64) + 0.5
+    x, y = vertices[:, 0], vertices[:, 1]
+    x[x <= 0.5] = -1.0
+    x[x >= width - 0.5] = width + 1.0
+    y[y <= 0.5] = -1.0
+    y[y >= height - 0.5] = height + 1.0
+    return vertices
+
+
+def _signed_area(polygon: np.ndarray) -> float:
+    x, y = polygon[:, 0], polygon[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def offset_polygon(polygon: np.ndarray, distance: float) -> np.ndarray:
+    """Move every edge of a closed polygon (V, 2) outward by ``distance`` px (mitred
+    corners, miters capped at twice the distance so spikes stay bounded)."""
+    polygon = np.asarray(polygon, dtype=np.float64)
+    edges = np.roll(polygon, -1, axis=0) - polygon
+    lengths = np.linalg.norm(edges, axis=1, keepdims=True)
+    normals = np.stack([edges[:, 1], -edges[:, 0]], axis=1) / np.maximum(lengths, 1e-12)
+    if _signed_area(polygon) < 0:
+        normals = -normals
+    before, after = np.roll(normals, 1, axis=0), normals  # edges into and out of each vertex
+    miter = (before + after) / np.maximum(1.0 + np.sum(before * after, axis=1, keepdims=True), 1e-6)
+    size = np.linalg.norm(miter, axis=1, keepdims=True)
+    miter = np.where(size > 2.0, miter * (2.0 / np.maximum(size, 1e-12)), miter)
+    return polygon + distance * miter

@@ -1,0 +1,5 @@
+# Most frequent k-means colour of each path's visible pixels.
+_target_: stages.color.DominantColour
+k: 80
+seed: ${seed}
+min_visible: 0.25   # below this visible share a path's colour comes from all its pixels (0 = the paper's rule)

@@ -1,0 +1,6 @@
+# Only the fills optimised against the input (shapes fixed).
+_target_: stages.color.MseColour
+iterations: 100
+lr: 0.01
+k: 80
+seed: ${seed}

@@ -1,0 +1,130 @@
+"""Step 6: fit the structure paths' colours, then freeze the structure paths.
+
+- ``dominant``: quantise the input with k-means (``k`` colours); a path takes the most
+  frequent quantised colour among the pixels it covers that no path in front covers
+  (all the pixels it covers when too few are visible, the image mean when it covers none).
+- ``mse``: keep the shapes and optimise only the RGB fills against the input with Adam.
+
+Output artifact: the scene (frozen structure paths) and ``quantised`` (the k-means image,
+which Stage II reuses).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from pipeline import Stage, UserError
+from stages.images import save_png
+from vector.raster import composite, coverage, render_layers
+from vector.scene import Scene
+from vector.svg import to_svg
+
+
+def quantise(image: np.ndarray, k: int, seed: int, iterations: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    """k-means colour quantisation of an (H, W, 3) image in [0, 1].
+
+    Returns (labels (H, W) int, palette (k', 3)); k' <= k when the image has fewer colours.
+    """
+    pixels = image.reshape(-1, 3).astype(np.float32)
+    distinct = np.unique(pixels, axis=0)
+    if len(distinct) <= k:
+        labels = np.unique(pixels, axis=0, return_inverse=True)[1].reshape(image.shape[:2])
+        return labels, distinct
+    cv2.setRNGSeed(seed)
+    criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, iterations, 1e-4)
+    _, labels, palette = cv2.kmeans(pixels, k, None, criteria, 1, cv2.KMEANS_PP_CENTERS)
+    return labels.reshape(image.shape[:2]), palette
+
+
+class ColourFit(Stage):
+    LIBRARIES = ("torch", "numpy", "opencv-contrib-python-headless")
+
+    def fit(self, scene: Scene, image: np.ndarray, quantised: np.ndarray, labels: np.ndarray, palette: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def __init__(self, k: int = 80, seed: int = 0):
+        if k < 1:
+            raise UserError(f"color.k must be >= 1, got {k!r}")
+        self.k, self.seed = int(k), int(seed)
+
+    def run(self, scene: dict, image: dict) -> dict:
+        picture = image["image"]
+        scene = Scene.from_arrays(scene)
+        labels, palette = quantise(picture, self.k, self.seed)
+        quantised = palette[labels].astype(np.float32)
+        if len(scene):
+            self.fit(scene, picture, quantised, labels, palette)
+        scene.freeze()
+        return {**scene.to_arrays(), "quantised": quantised}
+
+    def report(self, artifact: dict, run_dir: Path) -> dict:
+        scene = Scene.from_arrays(artifact)
+        (run_dir / "structure.svg").write_text(to_svg(scene), encoding="utf-8")
+        for index, render in enumerate(render_layers(scene)):
+            save_png(render.numpy(), run_dir / "layers" / f"structure_upto_{index}.png")
+        return {"structure_paths": len(scene)}
+
+
+class DominantColour(ColourFit):
+    """``min_visible``: when less than this share of a path's pixels is visible, its colour
+    comes from all its pixels (a few leftover slivers say little about a large shape;
+    0 gives the paper's rule exactly)."""
+
+    VERSION = 1
+
+    def __init__(self, k: int = 80, seed: int = 0, min_visible: float = 0.25):
+        super().__init__(k, seed)
+        if not 0 <= min_visible <= 1:
+            raise UserError(f"color.min_visible must be in [0, 1], got {min_visible!r}")
+        self.min_visible = float(min_visible)
+
+    def fit(self, scene, image, quantised, labels, palette):
+        with torch.no_grad():
+            cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
+            drawn = cov.masks().numpy() >= 0.5
+        covered_in_front = np.zeros(drawn.shape[1:], bool)
+        for k in range(len(scene) - 1, -1, -1):
+            visible = drawn[k] & ~covered_in_front
+            enough = visible.any() and visible.sum() >= self.min_visible * drawn[k].sum()
+            region = visible if enough else drawn[k]
+            if region.any():
+                counts = np.bincount(labels[region], minlength=len(palette))
+                colour = palette[int(np.argmax(counts))]
+            else:
+                colour = image.reshape(-1, 3).mean(0)
+            scene.paths[k].fill = torch.tensor([*colour, 1.0], dtype=torch.float32)
+            covered_in_front |= drawn[k]
+
+
+class MseColour(ColourFit):
+    """Optimise RGB fills only (shapes fixed, alpha kept) against the input."""
+
+    VERSION = 1
+
+    def __init__(self, iterations: int = 100, lr: float = 0.01, k: int = 80, seed: int = 0):
+        super().__init__(k, seed)
+        if iterations < 0 or lr <= 0:
+            raise UserError("color.iterations must be >= 0 and color.lr > 0")
+        self.iterations, self.lr = int(iterations), float(lr)
+
+    def fit(self, scene, image, quantised, labels, palette):
+        target = torch.as_tensor(image)
+        with torch.no_grad():
+            cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
+        rgb = torch.stack([p.fill[:3] for p in scene.paths]).clone().requires_grad_()
+        alpha = torch.stack([p.fill[3:] for p in scene.paths])
+        optimizer = torch.optim.Adam([rgb], lr=self.lr, betas=(0.9, 0.9), eps=1e-6)
+        white = torch.ones(3)
+        for _ in tqdm(range(self.iterations), desc="colour", leave=False, disable=None):
+            optimizer.zero_grad()
+            loss = ((composite(cov, torch.cat([rgb, alpha], 1), white) - target) ** 2).mean()
+            loss.backward()
+            optimizer.step()
+            with torch.no_grad():
+                rgb.clamp_(0.0, 1.0)
+        for path, colour in zip(scene.paths, rgb.detach()):
+            path.fill = torch.cat([colour, path.fill[3:]])

@@ -1,0 +1,48 @@
+"""Step 4: one closed path per layered mask, by tracing and Douglas-Peucker.
+
+Each mask's outline (pieces bridged, holes slit open) is simplified with tolerance
+``epsilon`` (pixels at 512 px, scaled to the canvas); every polygon edge becomes a straight
+cubic segment; the fill is the input's mean colour inside the mask, opaque. Output
+artifact: the scene (``scene_*`` arrays, see ``vector.scene``), path ``i`` = mask ``i``.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from pipeline import Stage, UserError
+from stages.images import length_scale
+from stages.segment import load_masks
+from vector.geometry import mask_to_polygon, polygon_to_points
+from vector.scene import Scene
+
+
+def mean_colour(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Mean RGB of ``image`` under a boolean mask (the image mean when the mask is empty)."""
+    return image[mask].mean(0) if mask.any() else image.reshape(-1, 3).mean(0)
+
+
+def trace_path(mask: np.ndarray, epsilon: float, bridge_width: float) -> torch.Tensor:
+    """The (3V, 2) cubic points of a mask's Douglas-Peucker outline, pixels."""
+    return polygon_to_points(mask_to_polygon(mask, epsilon, max(1, int(round(bridge_width)))))
+
+
+class DouglasPeuckerInit(Stage):
+    VERSION = 1
+    LIBRARIES = ("numpy", "opencv-contrib-python-headless", "scipy")
+
+    def __init__(self, epsilon: float = 5.0, bridge_width: float = 3.0):
+        if epsilon <= 0 or bridge_width <= 0:
+            raise UserError("init_paths.epsilon and bridge_width must be > 0 (pixels at 512 px)")
+        self.epsilon, self.bridge_width = float(epsilon), float(bridge_width)
+
+    def run(self, layers: dict, image: dict) -> dict:
+        picture = image["image"]
+        scale = length_scale(picture)
+        masks = load_masks(layers)
+        height, width = masks.shape[1:]
+        scene = Scene(width, height)
+        for mask, layer in zip(masks, layers["mask_layer"]):
+            points = trace_path(mask, self.epsilon * scale, self.bridge_width * scale)
+            scene.append(points, mean_colour(picture, mask), layer=int(layer), role="structure")
+        return scene.to_arrays()

@@ -1,0 +1,111 @@
+"""Step 3: arrange the masks in layers, back to front.
+
+Layer 0 holds only the full-canvas background mask. Each mask U, in segmentation order
+(most simplified level first, largest first), walks the layers from the back; against
+each mask M of a layer, with I = |U and M|:
+
+- I / |U or M| > ``duplicate_iou``: U duplicates M, drop U;
+- I / |M| >= ``swallow_fraction`` and |U| > |M|: U swallows most of a mask from a coarser
+  level, drop U;
+- I / |U| >= ``inside_fraction`` and |U| < |M|: U lies inside M, try the next layer (a new
+  one in front if this was the front one);
+- no rule fired for any M of the layer: U joins it.
+
+The structure budget is ``structure_fraction * num_paths`` masks, background included;
+beyond it the largest masks are kept. Output artifact: ``masks`` (bit-packed, back to
+front), ``mask_layer``, ``mask_level``, ``canvas``.
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from pipeline import Stage, UserError
+from stages.masks import BoxedMask, pack
+from stages.segment import load_masks
+
+log = logging.getLogger(__name__)
+
+BACKGROUND_LEVEL = -1
+
+
+class LayerMasks(Stage):
+    VERSION = 1
+    LIBRARIES = ("numpy",)
+
+    def __init__(self, num_paths: int, structure_fraction: float = 0.5, duplicate_iou: float = 0.7,
+                 swallow_fraction: float = 0.5, inside_fraction: float = 0.5):
+        if not 0 < structure_fraction <= 1:
+            raise UserError(f"layer_masks.structure_fraction must be in (0, 1], got {structure_fraction!r}")
+        for name, value in (("duplicate_iou", duplicate_iou), ("swallow_fraction", swallow_fraction),
+                            ("inside_fraction", inside_fraction)):
+            if not 0 < value <= 1:
+                raise UserError(f"layer_masks.{name} must be in (0, 1], got {value!r}")
+        self.budget = max(1, int(structure_fraction * num_paths))
+        self.duplicate_iou = float(duplicate_iou)
+        self.swallow_fraction = float(swallow_fraction)
+        self.inside_fraction = float(inside_fraction)
+
+    def place(self, candidate: BoxedMask, layers: list[list[BoxedMask]]) -> int | None:
+        """The layer ``candidate`` joins (``len(layers)`` = a new front layer), or None to drop it."""
+        layer = 0
+        while layer < len(layers):
+            inside = False
+            for other in layers[layer]:
+                shared = candidate.intersection(other)
+                if shared == 0:
+                    continue
+                union = candidate.area + other.area - shared
+                if shared / union > self.duplicate_iou:
+                    return None
+                if shared / other.area >= self.swallow_fraction and candidate.area > other.area:
+                    return None
+                if shared / candidate.area >= self.inside_fraction and candidate.area < other.area:
+                    inside = True
+            if not inside:
+                return layer
+            layer += 1
+        return layer
+
+    def run(self, masks: dict) -> dict:
+        stack = load_masks(masks)
+        levels = masks["mask_level"]
+        height, width = stack.shape[1:]
+        background = BoxedMask.of(np.ones((height, width), bool))
+        layers: list[list[BoxedMask]] = [[background]]
+        members: list[list[int]] = [[-1]]
+        for index in range(len(stack)):
+            candidate = BoxedMask.of(stack[index])
+            if candidate.area == 0:
+                continue
+            layer = self.place(candidate, layers)
+            if layer is None:
+                continue
+            if layer == len(layers):
+                layers.append([])
+                members.append([])
+            layers[layer].append(candidate)
+            members[layer].append(index)
+
+        placed = [(layer, index) for layer, indices in enumerate(members) for index in indices if index >= 0]
+        if len(placed) > self.budget - 1:
+            areas = {index: layers[layer][members[layer].index(index)].area for layer, index in placed}
+            # Largest first; ties keep the segmentation order.
+            keep = set(sorted(areas, key=lambda i: (-areas[i], i))[: self.budget - 1])
+            placed = [(layer, index) for layer, index in placed if index in keep]
+        used = sorted({layer for layer, _ in placed})
+        renumber = {layer: new for new, layer in enumerate(used, start=1)}
+        order = sorted(placed, key=lambda item: (item[0], item[1]))
+        kept = [np.ones((height, width), bool)] + [stack[index] for _, index in order]
+        return {
+            "masks": pack(np.stack(kept)),
+            "mask_layer": np.array([0] + [renumber[layer] for layer, _ in order], np.int64),
+            "mask_level": np.array([BACKGROUND_LEVEL] + [int(levels[index]) for _, index in order], np.int64),
+            "canvas": [width, height],
+        }
+
+    def report(self, artifact: dict, run_dir: Path) -> dict:
+        layer = artifact["mask_layer"]
+        return {"structure_masks": int(len(layer)), "structure_layers": int(layer.max()) + 1 if len(layer) else 0}

@@ -1,0 +1,178 @@
+"""Step 2: segment every level of the simplified sequence into masks.
+
+Output artifact: ``masks`` (bit-packed bool (M, H, W), see ``stages.masks``), ``mask_level``
+(M,) the level each mask came from, ``canvas`` [W, H]. Masks are cleaned (holes filled,
+one mask per connected piece, tiny pieces dropped) and ordered most simplified level
+first, largest first within a level. The full-canvas background mask is added by the
+layering stage. Lengths and areas are given for a 512 px canvas and scaled.
+"""
+from __future__ import annotations
+
+import heapq
+import logging
+from pathlib import Path
+
+import numpy as np
+from skimage.segmentation import felzenszwalb, slic
+
+from pipeline import Stage, UserError
+from stages.images import length_scale
+from stages.masks import pack, pieces_of_labels, unpack
+
+log = logging.getLogger(__name__)
+
+
+class Segmenter(Stage):
+    LIBRARIES = ("numpy", "scipy", "scikit-image")
+
+    def __init__(self, min_area: float = 100.0):
+        if min_area < 0:
+            raise UserError(f"segmenter.min_area must be >= 0, got {min_area!r}")
+        self.min_area = float(min_area)
+
+    def segment(self, image: np.ndarray) -> list[np.ndarray]:
+        """Label images (int (H, W), one per granularity) of one level, float RGB in [0, 1]."""
+        raise NotImplementedError
+
+    def run(self, levels: dict) -> dict:
+        stack = levels["levels"]
+        height, width = stack.shape[1:3]
+        min_area = self.min_area * length_scale(stack[0]) ** 2
+        masks, origin = [], []
+        for index in range(len(stack) - 1, -1, -1):  # most simplified first
+            pieces = [piece for labels in self.segment(stack[index]) for piece in pieces_of_labels(labels, min_area)]
+            masks += pieces
+            origin += [index] * len(pieces)
+        if not masks:
+            log.warning("the segmenter found no mask of %.0f px or more; only the background is left", min_area)
+        array = np.stack(masks) if masks else np.zeros((0, height, width), bool)
+        return {"masks": pack(array), "mask_level": np.array(origin, np.int64), "canvas": [width, height]}
+
+    def report(self, artifact: dict, run_dir: Path) -> dict:
+        return {"num_masks": int(len(artifact["mask_level"]))}
+
+
+class FelzenszwalbSegmenter(Segmenter):
+    """Felzenszwalb-Huttenlocher graph segmentation of each level.
+
+    ``scale`` (larger = larger regions) and ``min_size`` are areas in pixels at 512 px,
+    ``sigma`` the pre-smoothing in pixels at 512 px; all follow the canvas.
+    """
+
+    VERSION = 1
+
+    def __init__(self, scale: float = 300.0, sigma: float = 0.8, min_size: float = 100.0, min_area: float = 100.0):
+        super().__init__(min_area)
+        if scale <= 0 or sigma < 0 or min_size < 0:
+            raise UserError("segmenter.scale must be > 0, sigma and min_size >= 0")
+        self.scale, self.sigma, self.min_size = float(scale), float(sigma), float(min_size)
+
+    def segment(self, image):
+        factor = length_scale(image)
+        labels = felzenszwalb(image, scale=self.scale * factor ** 2, sigma=self.sigma * factor,
+                              min_size=max(1, int(round(self.min_size * factor ** 2))), channel_axis=-1)
+        return [labels]
+
+
+class HierarchicalSegmenter(Segmenter):
+    """SLIC superpixels merged greedily on their region adjacency graph.
+
+    Adjacent regions whose mean colours are closest merge first (means are updated after
+    every merge); the regions present when the merge distance first exceeds each of
+    ``thresholds`` (RGB distance, colours in [0, 1]) are all kept, so every level gives
+    masks at several granularities, nested like a hierarchy. ``num_segments`` superpixels
+    per level whatever the canvas (their size follows it).
+    """
+
+    VERSION = 1
+
+    def __init__(self, num_segments: int = 400, compactness: float = 10.0, thresholds=(0.06, 0.12, 0.24),
+                 min_area: float = 100.0):
+        super().__init__(min_area)
+        thresholds = sorted(float(t) for t in thresholds)
+        if not thresholds or thresholds[0] <= 0 or num_segments < 1:
+            raise UserError("segmenter.thresholds must be positive numbers and num_segments >= 1")
+        self.num_segments, self.compactness, self.thresholds = int(num_segments), float(compactness), thresholds
+
+    def segment(self, image):
+        superpixels = slic(image, n_segments=self.num_segments, compactness=self.compactness, start_label=0,
+                           channel_axis=-1)
+        return merge_regions(superpixels, image, self.thresholds)
+
+
+def merge_regions(labels: np.ndarray, image: np.ndarray, thresholds: list[float]) -> list[np.ndarray]:
+    """Greedy merging of adjacent regions by mean colour distance.
+
+    Returns one label image per threshold (ascending): the partition reached just before
+    the first merge whose distance exceeds that threshold.
+    """
+    labels = np.unique(labels, return_inverse=True)[1].reshape(labels.shape)
+    count = int(labels.max()) + 1
+    sizes = np.bincount(labels.ravel(), minlength=count).astype(np.float64)
+    sums = np.stack([np.bincount(labels.ravel(), weights=image[..., c].ravel(), minlength=count)
+                     for c in range(image.shape[2])], axis=1)
+    pairs = np.concatenate([
+        np.stack([labels[:, :-1].ravel(), labels[:, 1:].ravel()], 1),
+        np.stack([labels[:-1, :].ravel(), labels[1:, :].ravel()], 1),
+    ])
+    pairs = np.unique(np.sort(pairs[pairs[:, 0] != pairs[:, 1]], axis=1), axis=0)
+    neighbours: list[set[int]] = [set() for _ in range(count)]
+    for a, b in pairs.tolist():
+        neighbours[a].add(b)
+        neighbours[b].add(a)
+    parent = np.arange(count)
+    version = [0] * count
+    alive = [True] * count
+
+    def distance(a: int, b: int) -> float:
+        return float(np.linalg.norm(sums[a] / sizes[a] - sums[b] / sizes[b]))
+
+    heap = [(distance(a, b), a, b, 0, 0) for a, b in pairs.tolist()]
+    heapq.heapify(heap)
+    results = []
+
+    def snapshot():
+        roots = parent.copy()
+        while True:  # path compression over the whole table
+            following = roots[roots]
+            if np.array_equal(following, roots):
+                break
+            roots = following
+        results.append(roots[labels])
+
+    pending = list(thresholds)
+    while heap and pending:
+        d, a, b, va, vb = heapq.heappop(heap)
+        if not (alive[a] and alive[b]) or version[a] != va or version[b] != vb:
+            continue
+        while pending and d > pending[0]:
+            snapshot()
+            pending.pop(0)
+        if not pending:
+            break
+        keep, gone = (a, b) if sizes[a] >= sizes[b] else (b, a)
+        sums[keep] += sums[gone]
+        sizes[keep] += sizes[gone]
+        parent[gone] = keep
+        alive[gone] = False
+        version[keep] += 1
+        neighbours[keep] |= neighbours[gone]
+        neighbours[keep] -= {keep, gone}
+        for n in neighbours[gone]:
+            if n != keep:
+                neighbours[n].discard(gone)
+                neighbours[n].add(keep)
+        neighbours[gone] = set()
+        for n in neighbours[keep]:
+            heapq.heappush(heap, (distance(keep, n), keep, n, version[keep], version[n]))
+    while pending:
+        snapshot()
+        pending.pop(0)
+    return results
+
+
+def load_masks(artifact: dict) -> np.ndarray:
+    """The boolean (M, H, W) masks of a segment or layer_masks artifact."""
+    width, height = artifact["canvas"]
+    masks = unpack(artifact["masks"], width)
+    return masks.reshape(-1, height, width)

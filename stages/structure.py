@@ -1,0 +1,121 @@
+"""Step 5, Stage I: optimise the structure paths' shapes toward their masks, layer by layer.
+
+Every mask gets a random colour (channels uniform in [``colour_low``, 1]). For each layer
+the mask image (its masks in their colours on black) is compared with the vector image
+(its paths alone in the same colours on black):
+
+    loss = sum_layers MSE(vector_j, masks_j)
+         + overlap_weight * sum_layers sum_pixels ReLU(theta - overlap_j)
+         + composite_weight * MSE(all paths in their real colours over white, input)
+
+where overlap_j draws the layer's paths in black at ``overlap_alpha`` over white, so any
+pixel under two or more paths falls below theta. ``overlap_weight`` is given for a
+512 x 512 pixel sum and scaled to the canvas area. Adam on points (``lr_points``) and
+real colours (``lr_colours``). ``iterations=0`` and ``overlap_weight=0`` are the paper's
+ablations. Output: the optimised scene plus the paths' IoU with their masks before and after.
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from pipeline import Stage, UserError
+from stages.images import REFERENCE_SIZE
+from stages.segment import load_masks
+from vector.raster import Coverage, composite, coverage
+from vector.scene import Scene
+
+log = logging.getLogger(__name__)
+
+
+def subset(cov: Coverage, keep: list[bool]) -> Coverage:
+    """The same coverage with the paths not in ``keep`` left out of compositing."""
+    boxes = [box if flag else (0, 0, 0, 0) for box, flag in zip(cov.boxes, keep)]
+    return Coverage(cov.values, boxes, cov.offsets, cov.width, cov.height)
+
+
+def path_ious(scene: Scene, masks: np.ndarray) -> np.ndarray:
+    """IoU of each path's coverage (>= 0.5) with the mask of the same index."""
+    with torch.no_grad():
+        cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
+        drawn = cov.masks().numpy() >= 0.5
+    inter = np.logical_and(drawn, masks).sum((1, 2))
+    union = np.logical_or(drawn, masks).sum((1, 2))
+    return inter / np.maximum(union, 1)
+
+
+class StructureOptimizer(Stage):
+    VERSION = 1
+    LIBRARIES = ("torch",)
+
+    def __init__(self, iterations: int = 50, lr_points: float = 1.0, lr_colours: float = 0.01,
+                 betas=(0.9, 0.9), eps: float = 1e-6, overlap_weight: float = 2e-7, overlap_theta: float = 178 / 255,
+                 overlap_alpha: float = 0.3, composite_weight: float = 0.02, colour_low: float = 0.2,
+                 seed: int = 0, device: str = "cpu"):
+        if iterations < 0 or overlap_weight < 0 or composite_weight < 0:
+            raise UserError("structure.iterations, overlap_weight and composite_weight must be >= 0")
+        self.iterations, self.lr_points, self.lr_colours = int(iterations), float(lr_points), float(lr_colours)
+        self.betas, self.eps = tuple(betas), float(eps)
+        self.overlap_weight, self.overlap_theta, self.overlap_alpha = float(overlap_weight), float(overlap_theta), float(overlap_alpha)
+        self.composite_weight, self.colour_low = float(composite_weight), float(colour_low)
+        self.seed, self.device = int(seed), device
+
+    def run(self, scene: dict, layers: dict, image: dict) -> dict:
+        device = torch.device(self.device)
+        scene = Scene.from_arrays(scene, device=device)
+        masks = load_masks(layers)
+        before = path_ious(scene, masks)
+        target = torch.as_tensor(image["image"], device=device)
+        height, width = masks.shape[1:]
+        layer_of = [p.layer for p in scene.paths]
+        layer_ids = sorted(set(layer_of))
+        generator = torch.Generator().manual_seed(self.seed)
+        colours = (self.colour_low + (1 - self.colour_low) * torch.rand(len(scene), 3, generator=generator)).to(device)
+        mask_tensor = torch.as_tensor(masks, device=device)
+        mask_images = {}
+        for layer in layer_ids:
+            picture = torch.zeros(height, width, 3, device=device)
+            for k in np.flatnonzero(np.array(layer_of) == layer):
+                picture[mask_tensor[k]] = colours[k]
+            mask_images[layer] = picture
+        keep = {layer: [l == layer for l in layer_of] for layer in layer_ids}
+        points = [p.points.clone().requires_grad_() for p in scene.paths]
+        fills = torch.stack([p.fill for p in scene.paths]).clone().requires_grad_()
+        optimizer = torch.optim.Adam([{"params": points, "lr": self.lr_points},
+                                      {"params": [fills], "lr": self.lr_colours}], betas=self.betas, eps=self.eps)
+        opaque_random = torch.cat([colours, torch.ones(len(scene), 1, device=device)], 1)
+        shadow = torch.tensor([[0.0, 0.0, 0.0, self.overlap_alpha]], device=device).expand(len(scene), 4)
+        black, white = torch.zeros(3, device=device), torch.ones(3, device=device)
+        overlap_weight = self.overlap_weight * REFERENCE_SIZE ** 2 / (height * width)
+        losses = []
+        for _ in tqdm(range(self.iterations), desc="structure", leave=False, disable=None):
+            optimizer.zero_grad()
+            cov = coverage(points, width, height)
+            loss = torch.zeros((), device=device)
+            for layer in layer_ids:
+                part = subset(cov, keep[layer])
+                loss = loss + ((composite(part, opaque_random, black) - mask_images[layer]) ** 2).mean()
+                if overlap_weight > 0:
+                    shade = composite(part, shadow, white)[..., 0]
+                    loss = loss + overlap_weight * torch.relu(self.overlap_theta - shade).sum()
+            if self.composite_weight > 0:
+                loss = loss + self.composite_weight * ((composite(cov, fills, white) - target) ** 2).mean()
+            loss.backward()
+            optimizer.step()
+            with torch.no_grad():
+                fills.clamp_(0.0, 1.0)
+            losses.append(loss.item())
+        with torch.no_grad():
+            for path, p, f in zip(scene.paths, points, fills):
+                path.points, path.fill = p.detach(), f.detach()
+        after = path_ious(scene, masks)
+        return {**scene.to_arrays(), "iou_before": before.astype(np.float32), "iou_after": after.astype(np.float32),
+                "losses": [round(v, 6) for v in losses]}
+
+    def report(self, artifact: dict, run_dir: Path) -> dict:
+        return {"structure_iou_before": round(float(np.mean(artifact["iou_before"])), 4),
+                "structure_iou_after": round(float(np.mean(artifact["iou_after"])), 4)}
