@@ -27,6 +27,10 @@ def blocks_image(size: int = 48, seed: int = 0) -> np.ndarray:
     return (np.clip(image, 0, 1) * 255).astype(np.uint8)
 
 
+# Overrides that keep a whole CLI run to about a second on a tiny canvas.
+FAST = ("canvas.size=32", "structure.iterations=3", "color.k=8")
+
+
 @pytest.fixture
 def image_file(tmp_path) -> Path:
     path = tmp_path / "blocks.png"
@@ -53,3 +57,19 @@ def run_cli(*overrides: str, cache: Path, cwd: Path = REPO, timeout: float = 300
 def cache_snapshot(root: Path) -> dict[str, float]:
     """Every file under ``root`` with its size and mtime, to prove a run left it alone."""
     return {str(p.relative_to(root)): (p.stat().st_size, p.stat().st_mtime_ns) for p in root.rglob("*") if p.is_file()}
+
+
+def compose_config(*overrides: str):
+    """The app's config composed with ``overrides`` (in-process, no run folder)."""
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        return compose(config_name="config", overrides=list(overrides))
+
+
+def run_pipeline(run_dir: Path, cache: Path, *overrides: str) -> dict:
+    """Run the whole method in-process; return the metrics, lineage in ``run_dir``."""
+    import run
+
+    cfg = compose_config(f"cache_dir={cache}", *overrides)
+    return run.execute(cfg, run_dir)

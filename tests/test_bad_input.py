@@ -7,7 +7,7 @@ import zlib
 import pytest
 from PIL import Image
 
-from conftest import blocks_image, cache_snapshot, run_cli
+from conftest import FAST, blocks_image, cache_snapshot, run_cli
 
 
 def _png_header_only(path, width, height):
@@ -47,20 +47,28 @@ def _make(kind, tmp_path):
 KINDS = ["missing", "directory", "text", "truncated", "empty", "tiny", "huge_header"]
 
 
-@pytest.mark.parametrize("kind", KINDS)
-def test_bad_image_exits_2_with_one_line(kind, tmp_path, cache_dir, image_file):
-    # A good run first, so that there is a cache for the bad one to damage.
-    good = run_cli(f"input={image_file}", "canvas.size=32", "simplifier=gaussian", f"hydra.run.dir={tmp_path / 'good'}", cache=cache_dir)
+@pytest.fixture(scope="module")
+def filled_cache(tmp_path_factory):
+    """A cache holding one good run, for the bad runs to (not) damage."""
+    root = tmp_path_factory.mktemp("filled")
+    image = root / "good.png"
+    Image.fromarray(blocks_image()).save(image)
+    good = run_cli(f"input={image}", *FAST, f"hydra.run.dir={root / 'good'}", cache=root / "cache")
     assert good.returncode == 0, good.stderr
-    before = cache_snapshot(cache_dir)
+    return root / "cache"
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_bad_image_exits_2_with_one_line(kind, tmp_path, filled_cache):
+    before = cache_snapshot(filled_cache)
     overrides, needle = _make(kind, tmp_path)
-    result = run_cli(*overrides, "canvas.size=32", f"hydra.run.dir={tmp_path / 'bad'}", cache=cache_dir)
+    result = run_cli(*overrides, *FAST, f"hydra.run.dir={tmp_path / 'bad'}", cache=filled_cache)
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
     assert needle in lines[0]
     assert "Traceback" not in result.stderr
-    assert cache_snapshot(cache_dir) == before
+    assert cache_snapshot(filled_cache) == before
 
 
 @pytest.mark.parametrize(
@@ -73,7 +81,7 @@ def test_bad_image_exits_2_with_one_line(kind, tmp_path, cache_dir, image_file):
     ],
 )
 def test_bad_option_exits_2(overrides, needle, tmp_path, cache_dir, image_file):
-    result = run_cli(f"input={image_file}", *overrides, f"hydra.run.dir={tmp_path / 'bad'}", cache=cache_dir)
+    result = run_cli(f"input={image_file}", *FAST, *overrides, f"hydra.run.dir={tmp_path / 'bad'}", cache=cache_dir)
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0], result.stderr

@@ -6,12 +6,12 @@ import json
 import pytest
 from PIL import Image
 
-from conftest import run_cli
+from conftest import FAST, run_cli
 
 
 def test_run_writes_the_run_folder_and_reruns_from_cache(tmp_path, cache_dir, image_file):
     out = tmp_path / "run"
-    args = (f"input={image_file}", "canvas.size=40", "simplifier=bilateral", f"hydra.run.dir={out}")
+    args = (f"input={image_file}", *FAST, "canvas.size=40", "simplifier=bilateral", f"hydra.run.dir={out}")
     first = run_cli(*args, cache=cache_dir)
     assert first.returncode == 0, first.stderr
     lineage = json.loads((out / "lineage.json").read_text())
@@ -35,8 +35,8 @@ def test_run_writes_the_run_folder_and_reruns_from_cache(tmp_path, cache_dir, im
 def test_same_pixels_under_another_name_hit_the_cache(tmp_path, cache_dir, image_file):
     copy = tmp_path / "copy.png"
     copy.write_bytes(image_file.read_bytes())
-    run_cli(f"input={image_file}", "canvas.size=32", "simplifier=none", f"hydra.run.dir={tmp_path / 'a'}", cache=cache_dir)
-    result = run_cli(f"input={copy}", "canvas.size=32", "simplifier=none", f"hydra.run.dir={tmp_path / 'b'}", cache=cache_dir)
+    run_cli(f"input={image_file}", *FAST, "simplifier=none", f"hydra.run.dir={tmp_path / 'a'}", cache=cache_dir)
+    result = run_cli(f"input={copy}", *FAST, "simplifier=none", f"hydra.run.dir={tmp_path / 'b'}", cache=cache_dir)
     assert result.returncode == 0, result.stderr
     lineage = json.loads((tmp_path / "b" / "lineage.json").read_text())
     assert lineage["load"]["status"] == "hit"
@@ -46,7 +46,7 @@ def test_same_pixels_under_another_name_hit_the_cache(tmp_path, cache_dir, image
 def test_multirun_over_simplifiers_shares_the_cache(launcher, tmp_path, cache_dir, image_file):
     sweep = tmp_path / "sweep"
     result = run_cli(
-        "-m", f"hydra/launcher={launcher}", f"input={image_file}", "canvas.size=32",
+        "-m", f"hydra/launcher={launcher}", f"input={image_file}", *FAST,
         "simplifier=gaussian,bilateral,slic", f"hydra.sweep.dir={sweep}", cache=cache_dir,
     )
     assert result.returncode == 0, result.stderr

@@ -1,0 +1,285 @@
+"""Stage I: segmentation, layering, Douglas-Peucker init, structure optimisation, colours."""
+from __future__ import annotations
+
+import json
+import logging
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from conftest import FAST, blocks_image, run_pipeline
+from stages.color import DominantColour, MseColour
+from stages.init_paths import DouglasPeuckerInit, trace_path
+from stages.layer_masks import LayerMasks
+from stages.masks import clean, pack, pieces_of_labels
+from stages.segment import FelzenszwalbSegmenter, HierarchicalSegmenter, load_masks, merge_regions
+from stages.structure import StructureOptimizer, path_ious
+from vector.raster import composite, coverage, render
+from vector.scene import Scene
+from vector.svg import from_svg, to_svg
+
+SIZE = 64
+yy, xx = np.mgrid[:SIZE, :SIZE]
+
+
+def disc(cy, cx, r):
+    return (yy - cy) ** 2 + (xx - cx) ** 2 < r * r
+
+
+def box(y0, x0, y1, x1):
+    return (yy >= y0) & (yy < y1) & (xx >= x0) & (xx < x1)
+
+
+def segmented(masks, levels=None):
+    masks = np.stack(masks)
+    return {"masks": pack(masks), "mask_level": np.array(levels or [0] * len(masks)), "canvas": [SIZE, SIZE]}
+
+
+def layered(masks, levels=None, num_paths=100):
+    out = LayerMasks(num_paths=num_paths).run(masks=segmented(masks, levels))
+    return load_masks(out), out["mask_layer"]
+
+
+# -- segmentation ------------------------------------------------------------------------
+def test_holes_are_filled_and_pieces_split_even_at_corners():
+    ring = disc(32, 32, 18) & ~disc(32, 32, 8)
+    corner = box(0, 0, 10, 10) & ~box(3, 3, 6, 6)  # touches the top-left pixel, has a hole
+    pieces = clean(ring | box(56, 56, 64, 64) | corner, min_area=10)
+    assert len(pieces) == 3
+    assert any(np.array_equal(p, disc(32, 32, 18)) for p in pieces)
+    assert any(np.array_equal(p, box(0, 0, 10, 10)) for p in pieces)  # not the whole canvas
+    assert [int(p.sum()) for p in pieces] == sorted((int(p.sum()) for p in pieces), reverse=True)
+    assert pieces_of_labels(np.where(box(0, 0, 2, 2), 0, -1), min_area=10) == []  # tiny: dropped
+
+
+@pytest.mark.parametrize("segmenter", [FelzenszwalbSegmenter(), HierarchicalSegmenter()])
+def test_segmenters_find_the_shapes(segmenter):
+    image = np.full((SIZE, SIZE, 3), 0.9, np.float32)
+    image[box(8, 8, 40, 40)] = (0.8, 0.1, 0.1)
+    image[disc(46, 44, 12)] = (0.1, 0.2, 0.8)
+    out = segmenter.run(levels={"levels": np.stack([image, image])})
+    masks = load_masks(out)
+    assert len(masks) == len(out["mask_level"]) > 0
+    for shape in (box(8, 8, 40, 40), disc(46, 44, 12)):
+        best = max(np.sum(m & shape) / np.sum(m | shape) for m in masks)
+        assert best > 0.9
+
+
+def test_merge_regions_gives_nested_partitions():
+    image = np.zeros((SIZE, SIZE, 3), np.float32)
+    image[:, 32:] = 0.1
+    image[32:, :] += 0.5
+    labels = (yy // 16) * 4 + xx // 16  # 16 squares
+    fine, coarse = merge_regions(labels, image, [0.05, 0.3])
+    assert len(np.unique(fine)) == 4 and len(np.unique(coarse)) == 2
+    for value in np.unique(fine):  # every fine region lies inside one coarse region
+        assert len(np.unique(coarse[fine == value])) == 1
+
+
+def test_empty_segmentation_falls_back_to_background(caplog):
+    flat = np.full((1, SIZE, SIZE, 3), 0.5, np.float32)
+    with caplog.at_level(logging.WARNING):
+        out = FelzenszwalbSegmenter(min_area=10 ** 6).run(levels={"levels": flat})
+    assert len(out["mask_level"]) == 0 and "only the background" in caplog.text
+    masks, layers = load_masks(LayerMasks(num_paths=10).run(masks=out)), None
+    assert masks.shape == (1, SIZE, SIZE) and masks.all()
+
+
+# -- layering ------------------------------------------------------------------------
+def test_nested_masks_make_three_layers():
+    masks, layers = layered([box(8, 8, 56, 56), disc(32, 32, 10)])
+    assert layers.tolist() == [0, 1, 2]
+    assert masks[0].all()
+
+
+def test_near_duplicate_is_dropped():
+    masks, layers = layered([box(8, 8, 40, 40), box(8, 8, 40, 41)])
+    assert layers.tolist() == [0, 1]
+
+
+def test_disjoint_discs_share_a_layer():
+    _, layers = layered([disc(16, 16, 10), disc(46, 46, 10)])
+    assert layers.tolist() == [0, 1, 1]
+
+
+def test_larger_mask_swallowing_a_coarser_one_is_dropped():
+    # The coarse level gave a small disc; a finer level's larger mask covers most of it
+    # but is not a near-duplicate, so it is dropped.
+    coarse, fine = disc(30, 30, 8), box(18, 18, 46, 40)
+    _, layers = layered([coarse, fine], levels=[4, 0])
+    assert layers.tolist() == [0, 1]
+
+
+def test_budget_keeps_the_largest_masks():
+    masks = [disc(10 + 20 * (i // 3), 10 + 20 * (i % 3), 3 + i % 4) for i in range(9)]
+    kept, layers = layered(masks, num_paths=10)  # structure budget 5 = background + 4
+    assert len(kept) == 5
+    areas = sorted((int(m.sum()) for m in masks), reverse=True)[:4]
+    assert sorted((int(m.sum()) for m in kept[1:]), reverse=True) == areas
+
+
+# -- Douglas-Peucker initialisation -----------------------------------------------------
+def coverage_of(points, size=SIZE):
+    return coverage([points], size, size).masks()[0].numpy() >= 0.5
+
+
+def test_disc_init_matches_its_mask():
+    mask = disc(30.5, 33.5, 18)
+    drawn = coverage_of(trace_path(mask, epsilon=5.0 * SIZE / 512, bridge_width=1))
+    assert np.sum(drawn & mask) / np.sum(drawn | mask) >= 0.95
+
+
+@pytest.mark.parametrize("mask", [
+    disc(32, 32, 20) & ~disc(32, 32, 9),                 # a ring
+    disc(15, 15, 8) | disc(45, 48, 10),                  # two pieces
+    np.ones((SIZE, SIZE), bool),                          # touches every border
+    box(0, 0, SIZE, 3),                                   # a sliver on the border
+    box(30, 30, 31, 31),                                  # a single pixel
+])
+def test_awkward_masks_give_one_valid_closed_path(mask):
+    points = trace_path(mask, epsilon=1.0, bridge_width=1)
+    assert points.ndim == 2 and points.shape[0] >= 9 and points.shape[0] % 3 == 0
+    assert torch.isfinite(points).all()
+    drawn = coverage_of(points)
+    assert np.sum(drawn & mask) / np.sum(drawn | mask) > 0.5
+
+
+def test_ring_keeps_its_hole_and_full_mask_covers_the_border():
+    ring = disc(32, 32, 20) & ~disc(32, 32, 9)
+    assert not coverage_of(trace_path(ring, 1.0, 1))[32, 32]
+    full = coverage(trace_path(np.ones((SIZE, SIZE), bool), 1.0, 1)[None].unbind(0), SIZE, SIZE).masks()[0]
+    assert torch.all(full > 0.999)
+
+
+def test_init_stage_colours_paths_by_the_mean_under_their_mask():
+    image = np.zeros((SIZE, SIZE, 3), np.float32)
+    image[box(10, 10, 30, 30)] = (0.2, 0.4, 0.6)
+    out = LayerMasks(num_paths=10).run(masks=segmented([box(10, 10, 30, 30)]))
+    scene = Scene.from_arrays(DouglasPeuckerInit().run(layers=out, image={"image": image}))
+    assert len(scene) == 2 and [p.layer for p in scene.paths] == [0, 1]
+    assert torch.allclose(scene.paths[1].fill, torch.tensor([0.2, 0.4, 0.6, 1.0]), atol=1e-6)
+
+
+# -- structure optimisation ---------------------------------------------------------------
+def synthetic():
+    image = np.full((SIZE, SIZE, 3), 0.95, np.float32)
+    square, ball = box(6, 6, 40, 44), disc(44, 42, 13)
+    image[square] = (0.7, 0.2, 0.2)
+    image[ball] = (0.2, 0.3, 0.8)
+    layers = LayerMasks(num_paths=10).run(masks=segmented([square, ball]))
+    return image, layers
+
+
+def test_structure_optimisation_raises_iou():
+    image, layers = synthetic()
+    # A coarse start (large epsilon) leaves room to improve.
+    init = DouglasPeuckerInit(epsilon=60.0).run(layers=layers, image={"image": image})
+    out = StructureOptimizer(iterations=40).run(scene=init, layers=layers, image={"image": image})
+    assert out["iou_after"][1:].mean() > out["iou_before"][1:].mean() + 0.02
+    assert out["losses"][-1] < out["losses"][0]
+
+
+def test_overlap_loss_reduces_overlap_within_a_layer():
+    image = np.full((SIZE, SIZE, 3), 0.5, np.float32)
+    left, right = box(10, 4, 54, 32), box(10, 32, 54, 60)
+    layers = LayerMasks(num_paths=10).run(masks=segmented([left, right]))
+    scene = Scene.from_arrays(DouglasPeuckerInit(epsilon=1.0).run(layers=layers, image={"image": image}))
+    from vector.geometry import polygon_to_points
+    # Start both paths wide, so that they overlap by 12 px columns.
+    scene.paths[1].points = polygon_to_points([[4, 10], [38, 10], [38, 54], [4, 54]])
+    scene.paths[2].points = polygon_to_points([[26, 10], [60, 10], [60, 54], [26, 54]])
+    init = scene.to_arrays()
+
+    def overlap(weight):
+        out = StructureOptimizer(iterations=25, overlap_weight=weight, composite_weight=0.0).run(
+            scene=init, layers=layers, image={"image": image})
+        result = Scene.from_arrays(out)
+        masks = coverage([p.points for p in result.paths], SIZE, SIZE).masks().numpy() >= 0.5
+        return int(np.sum(masks[1] & masks[2]))
+
+    assert overlap(2e-5) < overlap(0.0)
+
+
+def test_structure_without_iterations_keeps_the_init():
+    image, layers = synthetic()
+    init = DouglasPeuckerInit().run(layers=layers, image={"image": image})
+    out = StructureOptimizer(iterations=0).run(scene=init, layers=layers, image={"image": image})
+    np.testing.assert_array_equal(out["scene_points"], init["scene_points"])
+    np.testing.assert_allclose(out["iou_after"], out["iou_before"])
+
+
+# -- colours ------------------------------------------------------------------------------
+def test_dominant_recovers_flat_colours_exactly():
+    image, layers = synthetic()
+    init = DouglasPeuckerInit(epsilon=1.0).run(layers=layers, image={"image": image})
+    scene = Scene.from_arrays(DominantColour(k=8).run(scene=init, image={"image": image}))
+    assert torch.allclose(scene.paths[1].fill, torch.tensor([0.7, 0.2, 0.2, 1.0]), atol=1e-6)
+    assert torch.allclose(scene.paths[2].fill, torch.tensor([0.2, 0.3, 0.8, 1.0]), atol=1e-6)
+    assert all(p.frozen for p in scene.paths)
+
+
+def test_mse_colours_lower_the_composite_error():
+    image, layers = synthetic()
+    init = DouglasPeuckerInit(epsilon=1.0).run(layers=layers, image={"image": image})
+    start = Scene.from_arrays(init)
+    for p in start.paths:  # a bad start
+        p.fill = torch.tensor([0.5, 0.5, 0.5, 1.0])
+    fitted = Scene.from_arrays(MseColour(iterations=60, lr=0.05).run(scene=start.to_arrays(), image={"image": image}))
+
+    def error(scene):
+        cov = coverage([p.points for p in scene.paths], SIZE, SIZE)
+        fills = torch.stack([p.fill for p in scene.paths])
+        return float(((composite(cov, fills, torch.ones(3)) - torch.as_tensor(image)) ** 2).mean())
+
+    assert error(fitted) < 0.3 * error(start)
+
+
+# -- the stages together --------------------------------------------------------------
+def test_structure_iterations_recompute_structure_and_colour_only(tmp_path, image_file):
+    cache = tmp_path / "cache"
+    first = run_pipeline(tmp_path / "a", cache, f"input={image_file}", *FAST)
+    assert first["structure_paths"] == first["structure_masks"] >= 2
+    run_pipeline(tmp_path / "b", cache, f"input={image_file}", *FAST[:-2], "structure.iterations=4", FAST[-1])
+    lineage = json.loads((tmp_path / "b" / "lineage.json").read_text())
+    status = {name: record["status"] for name, record in lineage.items()}
+    assert status == {"load": "hit", "simplify": "hit", "segment": "hit", "layer_masks": "hit",
+                      "init_paths": "hit", "structure": "computed", "color": "computed"}
+    for name in ("structure.svg", "layers/structure_upto_0.png", "metrics.json"):
+        assert (tmp_path / "b" / name).exists()
+    metrics = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert {"num_masks", "structure_layers", "structure_paths", "structure_iou_before", "structure_iou_after"} <= set(metrics)
+
+
+def _valid_svg(run_dir, num_paths):
+    scene, _, _ = from_svg((run_dir / "structure.svg").read_text())
+    assert 1 <= len(scene) <= num_paths // 2
+    for path in scene.paths:
+        assert path.num_segments >= 3 and torch.isfinite(path.points).all()
+    return scene
+
+
+@pytest.mark.parametrize("kind", ["flat", "tiny_regions", "holes_and_pieces"])
+def test_awkward_images_give_a_valid_structure_svg(kind, tmp_path):
+    rng = np.random.default_rng(0)
+    if kind == "flat":
+        pixels = np.full((48, 48, 3), 120, np.uint8)
+    elif kind == "tiny_regions":
+        pixels = rng.integers(0, 256, (16, 16, 3), dtype=np.uint8).repeat(4, 0).repeat(4, 1)  # 256 blocks
+    else:
+        pixels = np.full((64, 64, 3), 230, np.uint8)
+        pixels[disc(32, 32, 24)] = (200, 30, 30)
+        pixels[disc(32, 32, 10)] = (230, 230, 230)  # a hole
+        pixels[box(2, 2, 10, 62)] = (20, 20, 160)   # touches three borders
+        pixels = pixels.astype(np.uint8)
+    path = tmp_path / "in.png"
+    Image.fromarray(pixels).save(path)
+    metrics = run_pipeline(tmp_path / "run", tmp_path / "cache", f"input={path}", "canvas.size=64",
+                           "structure.iterations=3", "num_paths=16")
+    scene = _valid_svg(tmp_path / "run", 16)
+    if kind == "flat":
+        assert metrics["structure_paths"] == 1 and metrics["structure_layers"] == 1
+    assert metrics["structure_layers"] <= 8
+    ET.fromstring((tmp_path / "run" / "structure.svg").read_text())
