@@ -26,14 +26,14 @@ load:
 
 layer_masks:
   _target_: stages.layer_masks.LayerMasks
-  num_paths: ${num_paths}
-  structure_fraction: 0.5   # share of num_paths the structure layers may use (the release: 0.4)
   duplicate_iou: 0.7        # IoU above which a mask duplicates one already placed
   swallow_fraction: 0.5     # share of a smaller placed mask that a larger one may not cover
   inside_fraction: 0.5      # share of a mask inside a larger one that sends it a layer forward
 
 init_paths:
   _target_: stages.init_paths.DouglasPeuckerInit
+  num_paths: ${num_paths}
+  structure_fraction: 0.5   # share of num_paths the structure layers may use (the release: 0.4)
   epsilon: 5.0              # Douglas-Peucker tolerance, px at 512
   bridge_width: 3.0         # width of the lines joining a mask's pieces, px at 512
 

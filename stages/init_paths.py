@@ -1,9 +1,11 @@
-"""Step 4: one closed path per layered mask, by tracing and Douglas-Peucker.
+"""Step 4: one closed path per structure mask, by tracing and Douglas-Peucker.
 
-Each mask's outline (pieces bridged, holes slit open) is simplified with tolerance
+The structure budget ``structure_fraction * num_paths`` picks the background and the
+largest layered masks (``stages.layer_masks.select_structure``). Each mask's outline (pieces bridged, holes slit open) is simplified with tolerance
 ``epsilon`` (pixels at 512 px, scaled to the canvas); every polygon edge becomes a straight
 cubic segment; the fill is the input's mean colour inside the mask, opaque. Output
-artifact: the scene (``scene_*`` arrays, see ``vector.scene``), path ``i`` = mask ``i``.
+artifact: the scene (``scene_*`` arrays, see ``vector.scene``); a path's id is the index
+of its mask in the layered masks.
 """
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ import torch
 
 from pipeline import Stage, UserError
 from stages.images import length_scale
+from stages.layer_masks import select_structure
 from stages.segment import load_masks
 from vector.geometry import mask_to_polygon, polygon_to_points
 from vector.scene import Scene
@@ -31,9 +34,12 @@ class DouglasPeuckerInit(Stage):
     VERSION = 1
     LIBRARIES = ("numpy", "opencv-contrib-python-headless", "scipy")
 
-    def __init__(self, epsilon: float = 5.0, bridge_width: float = 3.0):
+    def __init__(self, num_paths: int, structure_fraction: float = 0.5, epsilon: float = 5.0, bridge_width: float = 3.0):
+        if not 0 < structure_fraction <= 1:
+            raise UserError(f"init_paths.structure_fraction must be in (0, 1], got {structure_fraction!r}")
         if epsilon <= 0 or bridge_width <= 0:
             raise UserError("init_paths.epsilon and bridge_width must be > 0 (pixels at 512 px)")
+        self.budget = max(1, int(structure_fraction * num_paths))
         self.epsilon, self.bridge_width = float(epsilon), float(bridge_width)
 
     def run(self, layers: dict, image: dict) -> dict:
@@ -41,8 +47,14 @@ class DouglasPeuckerInit(Stage):
         scale = length_scale(picture)
         masks = load_masks(layers)
         height, width = masks.shape[1:]
+        indices, layer_of = select_structure(layers, self.budget)
         scene = Scene(width, height)
-        for mask, layer in zip(masks, layers["mask_layer"]):
-            points = trace_path(mask, self.epsilon * scale, self.bridge_width * scale)
-            scene.append(points, mean_colour(picture, mask), layer=int(layer), role="structure")
+        for index, layer in zip(indices, layer_of):
+            points = trace_path(masks[index], self.epsilon * scale, self.bridge_width * scale)
+            path = scene.append(points, mean_colour(picture, masks[index]), layer=int(layer), role="structure")
+            path.id = int(index)
         return scene.to_arrays()
+
+    def report(self, artifact: dict, run_dir) -> dict:
+        layers = artifact["scene_layers"]
+        return {"structure_masks": int(len(layers)), "structure_layers": int(layers.max()) + 1 if len(layers) else 0}

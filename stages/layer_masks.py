@@ -11,9 +11,10 @@ each mask M of a layer, with I = |U and M|:
   one in front if this was the front one);
 - no rule fired for any M of the layer: U joins it.
 
-The structure budget is ``structure_fraction * num_paths`` masks, background included;
-beyond it the largest masks are kept. Output artifact: ``masks`` (bit-packed, back to
-front), ``mask_layer``, ``mask_level``, ``canvas``.
+All placed masks are kept here; ``select_structure`` (used by the path initialisation)
+applies the structure budget, so that a sweep over ``num_paths`` reuses this stage.
+Output artifact: ``masks`` (bit-packed, back to front), ``mask_layer``, ``mask_level``,
+``canvas``.
 """
 from __future__ import annotations
 
@@ -35,15 +36,11 @@ class LayerMasks(Stage):
     VERSION = 1
     LIBRARIES = ("numpy",)
 
-    def __init__(self, num_paths: int, structure_fraction: float = 0.5, duplicate_iou: float = 0.7,
-                 swallow_fraction: float = 0.5, inside_fraction: float = 0.5):
-        if not 0 < structure_fraction <= 1:
-            raise UserError(f"layer_masks.structure_fraction must be in (0, 1], got {structure_fraction!r}")
+    def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5):
         for name, value in (("duplicate_iou", duplicate_iou), ("swallow_fraction", swallow_fraction),
                             ("inside_fraction", inside_fraction)):
             if not 0 < value <= 1:
                 raise UserError(f"layer_masks.{name} must be in (0, 1], got {value!r}")
-        self.budget = max(1, int(structure_fraction * num_paths))
         self.duplicate_iou = float(duplicate_iou)
         self.swallow_fraction = float(swallow_fraction)
         self.inside_fraction = float(inside_fraction)
@@ -89,23 +86,32 @@ class LayerMasks(Stage):
             layers[layer].append(candidate)
             members[layer].append(index)
 
-        placed = [(layer, index) for layer, indices in enumerate(members) for index in indices if index >= 0]
-        if len(placed) > self.budget - 1:
-            areas = {index: layers[layer][members[layer].index(index)].area for layer, index in placed}
-            # Largest first; ties keep the segmentation order.
-            keep = set(sorted(areas, key=lambda i: (-areas[i], i))[: self.budget - 1])
-            placed = [(layer, index) for layer, index in placed if index in keep]
-        used = sorted({layer for layer, _ in placed})
-        renumber = {layer: new for new, layer in enumerate(used, start=1)}
-        order = sorted(placed, key=lambda item: (item[0], item[1]))
+        order = [(layer, index) for layer, indices in enumerate(members) for index in indices if index >= 0]
         kept = [np.ones((height, width), bool)] + [stack[index] for _, index in order]
         return {
             "masks": pack(np.stack(kept)),
-            "mask_layer": np.array([0] + [renumber[layer] for layer, _ in order], np.int64),
+            "mask_layer": np.array([0] + [layer for layer, _ in order], np.int64),
             "mask_level": np.array([BACKGROUND_LEVEL] + [int(levels[index]) for _, index in order], np.int64),
             "canvas": [width, height],
         }
 
     def report(self, artifact: dict, run_dir: Path) -> dict:
         layer = artifact["mask_layer"]
-        return {"structure_masks": int(len(layer)), "structure_layers": int(layer.max()) + 1 if len(layer) else 0}
+        return {"layered_masks": int(len(layer)), "layered_layers": int(layer.max()) + 1}
+
+
+def select_structure(layers: dict, budget: int) -> tuple[np.ndarray, np.ndarray]:
+    """The structure budget: the background and the ``budget - 1`` largest other masks.
+
+    Returns (indices into the layered masks, back-to-front order kept; their layers
+    renumbered so that no layer is empty).
+    """
+    masks = np.asarray(layers["masks"])
+    width = layers["canvas"][0]
+    areas = np.unpackbits(masks, axis=-1, count=width).reshape(len(masks), -1).sum(1)
+    others = np.arange(1, len(masks))
+    chosen = others[np.lexsort((others, -areas[others]))][: max(0, budget - 1)]
+    indices = np.concatenate([[0], np.sort(chosen)]).astype(np.int64)
+    old = np.asarray(layers["mask_layer"])[indices]
+    renumbered = np.searchsorted(np.unique(old), old)
+    return indices, renumbered.astype(np.int64)

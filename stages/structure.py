@@ -39,7 +39,7 @@ def subset(cov: Coverage, keep: list[bool]) -> Coverage:
 
 
 def path_ious(scene: Scene, masks: np.ndarray) -> np.ndarray:
-    """IoU of each path's coverage (>= 0.5) with the mask of the same index."""
+    """IoU of each path's coverage (>= 0.5) with the mask at the same position of ``masks``."""
     with torch.no_grad():
         cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
         drawn = cov.masks().numpy() >= 0.5
@@ -67,7 +67,7 @@ class StructureOptimizer(Stage):
     def run(self, scene: dict, layers: dict, image: dict) -> dict:
         device = torch.device(self.device)
         scene = Scene.from_arrays(scene, device=device)
-        masks = load_masks(layers)
+        masks = load_masks(layers)[[p.id for p in scene.paths]]
         before = path_ious(scene, masks)
         target = torch.as_tensor(image["image"], device=device)
         height, width = masks.shape[1:]

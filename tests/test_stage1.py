@@ -13,7 +13,7 @@ from PIL import Image
 from conftest import FAST, blocks_image, run_pipeline
 from stages.color import DominantColour, MseColour
 from stages.init_paths import DouglasPeuckerInit, trace_path
-from stages.layer_masks import LayerMasks
+from stages.layer_masks import LayerMasks, select_structure
 from stages.masks import clean, pack, pieces_of_labels
 from stages.segment import FelzenszwalbSegmenter, HierarchicalSegmenter, load_masks, merge_regions
 from stages.structure import StructureOptimizer, path_ious
@@ -38,8 +38,8 @@ def segmented(masks, levels=None):
     return {"masks": pack(masks), "mask_level": np.array(levels or [0] * len(masks)), "canvas": [SIZE, SIZE]}
 
 
-def layered(masks, levels=None, num_paths=100):
-    out = LayerMasks(num_paths=num_paths).run(masks=segmented(masks, levels))
+def layered(masks, levels=None):
+    out = LayerMasks().run(masks=segmented(masks, levels))
     return load_masks(out), out["mask_layer"]
 
 
@@ -84,7 +84,7 @@ def test_empty_segmentation_falls_back_to_background(caplog):
     with caplog.at_level(logging.WARNING):
         out = FelzenszwalbSegmenter(min_area=10 ** 6).run(levels={"levels": flat})
     assert len(out["mask_level"]) == 0 and "only the background" in caplog.text
-    masks, layers = load_masks(LayerMasks(num_paths=10).run(masks=out)), None
+    masks, layers = load_masks(LayerMasks().run(masks=out)), None
     assert masks.shape == (1, SIZE, SIZE) and masks.all()
 
 
@@ -115,10 +115,13 @@ def test_larger_mask_swallowing_a_coarser_one_is_dropped():
 
 def test_budget_keeps_the_largest_masks():
     masks = [disc(10 + 20 * (i // 3), 10 + 20 * (i % 3), 3 + i % 4) for i in range(9)]
-    kept, layers = layered(masks, num_paths=10)  # structure budget 5 = background + 4
-    assert len(kept) == 5
+    out = LayerMasks().run(masks=segmented(masks))
+    indices, layers = select_structure(out, budget=5)  # background + 4
+    kept = load_masks(out)[indices]
+    assert len(kept) == 5 and indices[0] == 0 and list(indices) == sorted(indices)
     areas = sorted((int(m.sum()) for m in masks), reverse=True)[:4]
     assert sorted((int(m.sum()) for m in kept[1:]), reverse=True) == areas
+    assert layers[0] == 0 and set(layers.tolist()) == set(range(layers.max() + 1))
 
 
 # -- Douglas-Peucker initialisation -----------------------------------------------------
@@ -157,8 +160,8 @@ def test_ring_keeps_its_hole_and_full_mask_covers_the_border():
 def test_init_stage_colours_paths_by_the_mean_under_their_mask():
     image = np.zeros((SIZE, SIZE, 3), np.float32)
     image[box(10, 10, 30, 30)] = (0.2, 0.4, 0.6)
-    out = LayerMasks(num_paths=10).run(masks=segmented([box(10, 10, 30, 30)]))
-    scene = Scene.from_arrays(DouglasPeuckerInit().run(layers=out, image={"image": image}))
+    out = LayerMasks().run(masks=segmented([box(10, 10, 30, 30)]))
+    scene = Scene.from_arrays(DouglasPeuckerInit(num_paths=10).run(layers=out, image={"image": image}))
     assert len(scene) == 2 and [p.layer for p in scene.paths] == [0, 1]
     assert torch.allclose(scene.paths[1].fill, torch.tensor([0.2, 0.4, 0.6, 1.0]), atol=1e-6)
 
@@ -169,14 +172,14 @@ def synthetic():
     square, ball = box(6, 6, 40, 44), disc(44, 42, 13)
     image[square] = (0.7, 0.2, 0.2)
     image[ball] = (0.2, 0.3, 0.8)
-    layers = LayerMasks(num_paths=10).run(masks=segmented([square, ball]))
+    layers = LayerMasks().run(masks=segmented([square, ball]))
     return image, layers
 
 
 def test_structure_optimisation_raises_iou():
     image, layers = synthetic()
     # A coarse start (large epsilon) leaves room to improve.
-    init = DouglasPeuckerInit(epsilon=60.0).run(layers=layers, image={"image": image})
+    init = DouglasPeuckerInit(num_paths=10, epsilon=60.0).run(layers=layers, image={"image": image})
     out = StructureOptimizer(iterations=40).run(scene=init, layers=layers, image={"image": image})
     assert out["iou_after"][1:].mean() > out["iou_before"][1:].mean() + 0.02
     assert out["losses"][-1] < out["losses"][0]
@@ -185,8 +188,8 @@ def test_structure_optimisation_raises_iou():
 def test_overlap_loss_reduces_overlap_within_a_layer():
     image = np.full((SIZE, SIZE, 3), 0.5, np.float32)
     left, right = box(10, 4, 54, 32), box(10, 32, 54, 60)
-    layers = LayerMasks(num_paths=10).run(masks=segmented([left, right]))
-    scene = Scene.from_arrays(DouglasPeuckerInit(epsilon=1.0).run(layers=layers, image={"image": image}))
+    layers = LayerMasks().run(masks=segmented([left, right]))
+    scene = Scene.from_arrays(DouglasPeuckerInit(num_paths=10, epsilon=1.0).run(layers=layers, image={"image": image}))
     from vector.geometry import polygon_to_points
     # Start both paths wide, so that they overlap by 12 px columns.
     scene.paths[1].points = polygon_to_points([[4, 10], [38, 10], [38, 54], [4, 54]])
@@ -205,7 +208,7 @@ def test_overlap_loss_reduces_overlap_within_a_layer():
 
 def test_structure_without_iterations_keeps_the_init():
     image, layers = synthetic()
-    init = DouglasPeuckerInit().run(layers=layers, image={"image": image})
+    init = DouglasPeuckerInit(num_paths=10).run(layers=layers, image={"image": image})
     out = StructureOptimizer(iterations=0).run(scene=init, layers=layers, image={"image": image})
     np.testing.assert_array_equal(out["scene_points"], init["scene_points"])
     np.testing.assert_allclose(out["iou_after"], out["iou_before"])
@@ -214,7 +217,7 @@ def test_structure_without_iterations_keeps_the_init():
 # -- colours ------------------------------------------------------------------------------
 def test_dominant_recovers_flat_colours_exactly():
     image, layers = synthetic()
-    init = DouglasPeuckerInit(epsilon=1.0).run(layers=layers, image={"image": image})
+    init = DouglasPeuckerInit(num_paths=10, epsilon=1.0).run(layers=layers, image={"image": image})
     scene = Scene.from_arrays(DominantColour(k=8).run(scene=init, image={"image": image}))
     assert torch.allclose(scene.paths[1].fill, torch.tensor([0.7, 0.2, 0.2, 1.0]), atol=1e-6)
     assert torch.allclose(scene.paths[2].fill, torch.tensor([0.2, 0.3, 0.8, 1.0]), atol=1e-6)
@@ -223,7 +226,7 @@ def test_dominant_recovers_flat_colours_exactly():
 
 def test_mse_colours_lower_the_composite_error():
     image, layers = synthetic()
-    init = DouglasPeuckerInit(epsilon=1.0).run(layers=layers, image={"image": image})
+    init = DouglasPeuckerInit(num_paths=10, epsilon=1.0).run(layers=layers, image={"image": image})
     start = Scene.from_arrays(init)
     for p in start.paths:  # a bad start
         p.fill = torch.tensor([0.5, 0.5, 0.5, 1.0])
