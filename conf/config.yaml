@@ -51,3 +51,32 @@ structure:
   colour_low: 0.2           # random mask colours are uniform in [colour_low, 1]
   seed: ${seed}
   device: ${device}
+
+visual:
+  _target_: stages.visual.VisualRefinement
+  num_paths: ${num_paths}
+  rounds: 5
+  add_fraction: 0.6         # rounds 0..3 add this share of the missing paths, the last all of them
+  iterations: 100           # fidelity steps per round
+  cleanup_iterations: 50    # more steps after each clean-up
+  error_threshold: 0.025    # per-pixel squared error below this needs no path
+  bins: 137                 # quantile bins of the error
+  min_region_area: 4.0      # smallest error region that gets a path, px at 512
+  epsilon: ${init_paths.epsilon}
+  bridge_width: ${init_paths.bridge_width}
+  insert_cover: 0.7         # a region covering this share of a structure path ...
+  insert_area_ratio: 1.1    # ... and larger than this times its area goes behind it
+  remove_threshold: 7.0     # render change (sum |diff| at 512 x 512) below which a path is removed
+  merge_min_overlap: 3.0    # px at 512 two paths must share to be merged ...
+  merge_colour_distance: 0.1   # ... with RGBA fills this close (L1)
+  lr_points: 1.0
+  lr_colours: 0.01
+  betas: [0.9, 0.9]
+  eps: 1.0e-6
+  background: ${canvas.background}
+  device: ${device}
+
+export:
+  _target_: stages.export.ExportSvg
+  background: ${canvas.background}
+  fill_rule: nonzero

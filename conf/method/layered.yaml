@@ -8,3 +8,5 @@ stages:
   init_paths: {config: init_paths, inputs: {layers: layer_masks, image: load}}
   structure: {config: structure, inputs: {scene: init_paths, layers: layer_masks, image: load}}
   color: {config: color, inputs: {scene: structure, image: load}}
+  visual: {config: visual, inputs: {scene: color, image: load}}
+  export: {config: export, inputs: {scene: visual, image: load}}

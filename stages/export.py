@@ -1,0 +1,65 @@
+"""Step 8: the layered SVG, its render and the figures of the result.
+
+The SVG holds the structure layers back to front, then the visual layer, each layer a
+group. ``final.png`` is the SVG as written (8-bit colours, 4-decimal points) read back and
+rendered by the project's rasterizer; MSE, PSNR and SSIM compare it with the input canvas.
+Output artifact: ``final.svg``, ``final`` (H, W, 3), ``upto`` (L, H, W, 3) renders of the
+accumulated layers, and the figures.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import torch
+from skimage.metrics import structural_similarity
+
+from pipeline import Stage
+from stages.images import save_png
+from vector.raster import render_layers, render_scene
+from vector.scene import Scene
+from vector.svg import from_svg, to_svg
+
+
+def image_metrics(result: np.ndarray, target: np.ndarray) -> dict[str, float]:
+    """MSE, PSNR (dB, peak 1) and SSIM of two (H, W, 3) images in [0, 1]."""
+    mse = float(np.mean((result.astype(np.float64) - target) ** 2))
+    psnr = 10 * math.log10(1.0 / mse) if mse > 0 else float("inf")
+    side = min(result.shape[:2])
+    window = min(7, side if side % 2 else side - 1)
+    ssim = float(structural_similarity(result, target, channel_axis=-1, data_range=1.0, win_size=window))
+    return {"mse": round(mse, 6), "psnr": round(psnr, 3) if math.isfinite(psnr) else 99.0, "ssim": round(ssim, 4)}
+
+
+class ExportSvg(Stage):
+    VERSION = 1
+    LIBRARIES = ("torch", "scikit-image")
+
+    def __init__(self, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero"):
+        self.background = tuple(float(c) for c in background)
+        self.fill_rule = fill_rule
+
+    def run(self, scene: dict, image: dict) -> dict:
+        written = to_svg(Scene.from_arrays(scene), self.background, self.fill_rule)
+        back, _, _ = from_svg(written)
+        with torch.no_grad():
+            final = render_scene(back, self.background, self.fill_rule).numpy()
+            upto = np.stack([r.numpy() for r in render_layers(back, self.background, self.fill_rule)])
+        roles = [p.role for p in back.paths]
+        return {
+            "final.svg": written,
+            "final": final.astype(np.float32),
+            "upto": upto.astype(np.float32),
+            **image_metrics(final, image["image"]),
+            "num_paths": len(back),
+            "num_layers": back.num_layers,
+            "num_structure_paths": roles.count("structure"),
+        }
+
+    def report(self, artifact: dict, run_dir: Path) -> dict:
+        (run_dir / "final.svg").write_text(artifact["final.svg"], encoding="utf-8")
+        save_png(artifact["final"], run_dir / "final.png")
+        for index, render in enumerate(artifact["upto"]):
+            save_png(render, run_dir / "layers" / f"upto_{index}.png")
+        return {key: artifact[key] for key in ("mse", "psnr", "ssim", "num_paths", "num_layers", "num_structure_paths")}

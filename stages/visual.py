@@ -1,0 +1,248 @@
+"""Step 7, Stage II: visual refinement toward ``num_paths`` paths in all.
+
+``rounds`` rounds; each but the last adds ``add_fraction`` of the paths still missing, the
+last adds all that are missing. New paths start at the largest regions of the error
+between the current render and the k-means quantised input: per-pixel squared error
+(summed over channels), zero below ``error_threshold``, binned by quantiles into ``bins``
+bins; the 4-connected components of every bin are ranked by pixel count. Each region is
+traced like a structure mask (holes slit open) and takes its mean input colour. A region
+covering at least ``insert_cover`` of a structure path while being more than
+``insert_area_ratio`` times its area goes just behind that path, in its layer; the others go
+into the visual layer in front.
+
+Only visual paths are optimised (points and RGBA, Adam on the MSE to the input); the
+frozen structure paths are not touched. After every round but the last: paths whose
+removal changes the render by at most ``remove_threshold`` (sum of absolute differences
+over pixels and channels, at 512 x 512, scaled by area) are removed; two visual paths
+overlapping on at least ``merge_min_overlap`` pixels with RGBA fills within
+``merge_colour_distance`` (L1) are merged into one traced path on top; then
+``cleanup_iterations`` more steps. Lengths are pixels at 512 px, scaled to the canvas.
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy import ndimage
+from tqdm import tqdm
+
+from pipeline import Stage, UserError
+from stages.images import REFERENCE_SIZE, length_scale
+from stages.init_paths import trace_path
+from vector.raster import Coverage, composite, coverage
+from vector.scene import Scene
+
+log = logging.getLogger(__name__)
+
+
+def error_regions(error: np.ndarray, bins: int, count: int, min_area: float) -> list[np.ndarray]:
+    """The ``count`` largest connected regions of equal error bin, as boolean masks.
+
+    ``error`` (H, W) >= 0, zero where nothing needs fixing; bins are error quantiles of
+    the non-zero pixels; regions are 4-connected; ties keep the lower bin first.
+    """
+    positive = error > 0
+    if count <= 0 or not positive.any():
+        return []
+    edges = np.unique(np.quantile(error[positive], np.linspace(0.0, 1.0, bins + 1)))
+    index = np.where(positive, np.digitize(error, edges[1:-1]), -1)
+    candidates = []  # (size, bin, label)
+    for value in np.unique(index[positive]):
+        labels, found = ndimage.label(index == value)
+        sizes = np.bincount(labels.ravel(), minlength=found + 1)[1:]
+        for label in np.flatnonzero(sizes >= max(min_area, 1)):
+            candidates.append((int(sizes[label]), int(value), int(label) + 1))
+    candidates.sort(key=lambda c: (-c[0], c[1], c[2]))
+    chosen = candidates[:count]
+    regions = []
+    for value in sorted({c[1] for c in chosen}):
+        labels, _ = ndimage.label(index == value)
+        regions += [(c, labels == c[2]) for c in chosen if c[1] == value]
+    regions.sort(key=lambda item: (-item[0][0], item[0][1], item[0][2]))
+    return [mask for _, mask in regions]
+
+
+def drawn_masks(scene: Scene) -> np.ndarray:
+    """Each path's coverage >= 0.5 as booleans (P, H, W)."""
+    with torch.no_grad():
+        cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
+        return cov.masks().numpy() >= 0.5 if len(scene) else np.zeros((0, scene.height, scene.width), bool)
+
+
+def render_without(cov: Coverage, fills: torch.Tensor, background: torch.Tensor, skip: set[int]) -> torch.Tensor:
+    boxes = [(0, 0, 0, 0) if k in skip else box for k, box in enumerate(cov.boxes)]
+    return composite(Coverage(cov.values, boxes, cov.offsets, cov.width, cov.height), fills, background)
+
+
+class VisualRefinement(Stage):
+    VERSION = 1
+    LIBRARIES = ("torch", "numpy", "scipy", "opencv-contrib-python-headless")
+
+    def __init__(self, num_paths: int, rounds: int = 5, add_fraction: float = 0.6, iterations: int = 100,
+                 cleanup_iterations: int = 50, error_threshold: float = 0.025, bins: int = 137,
+                 min_region_area: float = 4.0, epsilon: float = 5.0, bridge_width: float = 3.0,
+                 insert_cover: float = 0.7, insert_area_ratio: float = 1.1, remove_threshold: float = 7.0,
+                 merge_min_overlap: float = 3.0, merge_colour_distance: float = 0.1, lr_points: float = 1.0,
+                 lr_colours: float = 0.01, betas=(0.9, 0.9), eps: float = 1e-6, background=(1.0, 1.0, 1.0),
+                 device: str = "cpu"):
+        if rounds < 1 or not 0 < add_fraction <= 1 or bins < 1:
+            raise UserError("visual.rounds and visual.bins must be >= 1, visual.add_fraction in (0, 1]")
+        if iterations < 0 or cleanup_iterations < 0:
+            raise UserError("visual.iterations and visual.cleanup_iterations must be >= 0")
+        self.num_paths, self.rounds, self.add_fraction = int(num_paths), int(rounds), float(add_fraction)
+        self.iterations, self.cleanup_iterations = int(iterations), int(cleanup_iterations)
+        self.error_threshold, self.bins, self.min_region_area = float(error_threshold), int(bins), float(min_region_area)
+        self.epsilon, self.bridge_width = float(epsilon), float(bridge_width)
+        self.insert_cover, self.insert_area_ratio = float(insert_cover), float(insert_area_ratio)
+        self.remove_threshold, self.merge_min_overlap = float(remove_threshold), float(merge_min_overlap)
+        self.merge_colour_distance = float(merge_colour_distance)
+        self.lr_points, self.lr_colours, self.betas, self.eps = float(lr_points), float(lr_colours), tuple(betas), float(eps)
+        self.background = tuple(float(c) for c in background)
+        self.device = device
+
+    # -- pieces of a round ----------------------------------------------------------------
+    def _render(self, scene: Scene) -> torch.Tensor:
+        with torch.no_grad():
+            cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
+            return composite(cov, torch.stack([p.fill for p in scene.paths]), self._bg)
+
+    def add_paths(self, scene: Scene, count: int, image: np.ndarray, quantised: np.ndarray) -> int:
+        """Add up to ``count`` paths at the largest error regions; return how many were added."""
+        error = ((self._render(scene).cpu().numpy() - quantised) ** 2).sum(-1)
+        error[error < self.error_threshold] = 0.0
+        regions = error_regions(error, self.bins, count, self.min_region_area * self._area)
+        structure = [k for k, p in enumerate(scene.paths) if p.frozen]
+        structure_masks = drawn_masks(scene.select(lambda p: p.frozen))
+        structure_areas = structure_masks.reshape(len(structure_masks), -1).sum(1)
+        for region in regions:
+            points = trace_path(region, self.epsilon * self._scale, self.bridge_width * self._scale)
+            fill = (*image[region].mean(0), 1.0)
+            area = region.sum()
+            host = None
+            for k, mask, mask_area in zip(structure, structure_masks, structure_areas):
+                if mask_area and (region & mask).sum() >= self.insert_cover * mask_area and area > self.insert_area_ratio * mask_area:
+                    host = k  # the front-most structure path it swallows
+            if host is None:
+                scene.append(points, fill, layer=self._visual_layer, role="visual")
+            else:
+                scene.insert(host, points, fill, layer=scene.paths[host].layer, role="visual")
+                structure = [k + (k >= host) for k in structure]
+        return len(regions)
+
+    def optimise(self, scene: Scene, target: torch.Tensor, steps: int, label: str) -> list[float]:
+        """Adam on the visual paths' points and fills against ``target``; return the losses."""
+        movable = [k for k, p in enumerate(scene.paths) if not p.frozen]
+        if not movable or steps == 0:
+            return []
+        points = [p.points if p.frozen else p.points.clone().requires_grad_() for p in scene.paths]
+        fixed_fills = torch.stack([p.fill for p in scene.paths])
+        index = torch.tensor(movable)
+        fills = fixed_fills[index].clone().requires_grad_()
+        optimizer = torch.optim.Adam([{"params": [points[k] for k in movable], "lr": self.lr_points},
+                                      {"params": [fills], "lr": self.lr_colours}], betas=self.betas, eps=self.eps)
+        losses = []
+        for _ in tqdm(range(steps), desc=label, leave=False, disable=None):
+            optimizer.zero_grad()
+            all_fills = fixed_fills.index_put((index,), fills)
+            cov = coverage(points, scene.width, scene.height, ids=[p.id for p in scene.paths])
+            loss = ((composite(cov, all_fills, self._bg) - target) ** 2).mean()
+            loss.backward()
+            optimizer.step()
+            with torch.no_grad():
+                fills.clamp_(0.0, 1.0)
+            losses.append(loss.item())
+        with torch.no_grad():
+            for j, k in enumerate(movable):
+                scene.paths[k].points = points[k].detach()
+                scene.paths[k].fill = fills[j].detach().clone()
+        return losses
+
+    def remove_invisible(self, scene: Scene) -> int:
+        """Drop visual paths whose absence changes the render by <= the threshold."""
+        threshold = self.remove_threshold * self._area
+        with torch.no_grad():
+            cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
+            fills = torch.stack([p.fill for p in scene.paths])
+            removed: set[int] = set()
+            current = composite(cov, fills, self._bg)
+            for k, path in enumerate(scene.paths):
+                if path.frozen:
+                    continue
+                without = render_without(cov, fills, self._bg, removed | {k})
+                if float((without - current).abs().sum()) <= threshold:
+                    removed.add(k)
+                    current = without
+        scene.paths = [p for k, p in enumerate(scene.paths) if k not in removed]
+        return len(removed)
+
+    def merge_similar(self, scene: Scene) -> int:
+        """Merge overlapping visual-layer paths of near-equal fill; return how many merges."""
+        candidates = [k for k, p in enumerate(scene.paths) if not p.frozen and p.layer == self._visual_layer]
+        if len(candidates) < 2:
+            return 0
+        masks = drawn_masks(Scene(scene.width, scene.height, [scene.paths[k] for k in candidates]))
+        fills = torch.stack([scene.paths[k].fill for k in candidates]).numpy()
+        flat = masks.reshape(len(candidates), -1).astype(np.float32)
+        overlap = flat @ flat.T
+        distance = np.abs(fills[:, None, :] - fills[None, :, :]).sum(-1)
+        min_overlap = max(1.0, self.merge_min_overlap * self._area)
+        pairs = [(overlap[a, b], a, b) for a in range(len(candidates)) for b in range(a + 1, len(candidates))
+                 if overlap[a, b] >= min_overlap and distance[a, b] <= self.merge_colour_distance]
+        pairs.sort(key=lambda item: -item[0])
+        used: set[int] = set()
+        merged = []
+        for _, a, b in pairs:
+            if a in used or b in used:
+                continue
+            used |= {a, b}
+            union = masks[a] | masks[b]
+            merged.append((trace_path(union, self.epsilon * self._scale, self.bridge_width * self._scale),
+                           (fills[a] + fills[b]) / 2.0))
+        gone = {candidates[k] for k in used}
+        scene.paths = [p for k, p in enumerate(scene.paths) if k not in gone]
+        for points, fill in merged:
+            scene.append(points, fill, layer=self._visual_layer, role="visual")
+        return len(merged)
+
+    # -- the stage ----------------------------------------------------------------------
+    def run(self, scene: dict, image: dict) -> dict:
+        device = torch.device(self.device)
+        quantised = scene["quantised"]
+        scene = Scene.from_arrays(scene, device=device)
+        picture = image["image"]
+        target = torch.as_tensor(picture, device=device)
+        self._bg = torch.tensor(self.background, device=device)
+        self._scale = length_scale(picture)
+        self._area = picture.shape[0] * picture.shape[1] / REFERENCE_SIZE ** 2
+        self._visual_layer = max((p.layer for p in scene.paths), default=-1) + 1
+        structure_points = [p.points.clone() for p in scene.paths]
+        history = []
+        for round_index in range(self.rounds):
+            missing = self.num_paths - len(scene)
+            last = round_index == self.rounds - 1
+            wanted = missing if last else int(self.add_fraction * missing)
+            added = self.add_paths(scene, wanted, picture, quantised) if wanted > 0 else 0
+            losses = self.optimise(scene, target, self.iterations, f"visual round {round_index}")
+            removed = merged = 0
+            if not last:
+                removed = self.remove_invisible(scene)
+                merged = self.merge_similar(scene)
+                losses += self.optimise(scene, target, self.cleanup_iterations, f"clean-up {round_index}")
+            history.append({"round": round_index, "added": added, "removed": removed, "merged": merged,
+                            "paths": len(scene), "loss": round(losses[-1], 6) if losses else None})
+            log.info("visual round %d: +%d -%d merged %d -> %d paths", round_index, added, removed, merged, len(scene))
+        frozen = [p for p in scene.paths if p.frozen]
+        if len(frozen) != len(structure_points) or not all(torch.equal(p.points, q) for p, q in zip(frozen, structure_points)):
+            raise RuntimeError("visual refinement changed a frozen structure path")
+        return {**scene.to_arrays(), "rounds": history, "num_paths_requested": self.num_paths}
+
+    def report(self, artifact: dict, run_dir: Path) -> dict:
+        count = len(artifact["scene_ids"])
+        roles = artifact["scene_roles"]
+        metrics = {"visual_paths": int(np.sum(roles == "visual")), "visual_rounds": artifact["rounds"]}
+        if count < artifact["num_paths_requested"]:
+            metrics["paths_note"] = (f"the image needed {count} of the {artifact['num_paths_requested']} paths asked "
+                                     "for: no error region was left to place more")
+        return metrics
