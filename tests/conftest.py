@@ -28,7 +28,7 @@ def blocks_image(size: int = 48, seed: int = 0) -> np.ndarray:
 
 
 # Overrides that keep a whole CLI run to about a second on a tiny canvas.
-FAST = ("canvas.size=32", "structure.iterations=3", "color.k=8")
+FAST = ("canvas.size=32", "structure.iterations=3", "visual.iterations=3", "visual.cleanup_iterations=2", "color.k=8")
 
 
 @pytest.fixture

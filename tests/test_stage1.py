@@ -245,11 +245,12 @@ def test_structure_iterations_recompute_structure_and_colour_only(tmp_path, imag
     cache = tmp_path / "cache"
     first = run_pipeline(tmp_path / "a", cache, f"input={image_file}", *FAST)
     assert first["structure_paths"] == first["structure_masks"] >= 2
-    run_pipeline(tmp_path / "b", cache, f"input={image_file}", *FAST[:-2], "structure.iterations=4", FAST[-1])
+    run_pipeline(tmp_path / "b", cache, f"input={image_file}", *FAST, "structure.iterations=4")
     lineage = json.loads((tmp_path / "b" / "lineage.json").read_text())
     status = {name: record["status"] for name, record in lineage.items()}
     assert status == {"load": "hit", "simplify": "hit", "segment": "hit", "layer_masks": "hit",
-                      "init_paths": "hit", "structure": "computed", "color": "computed"}
+                      "init_paths": "hit", "structure": "computed", "color": "computed",
+                      "visual": "computed", "export": "computed"}
     for name in ("structure.svg", "layers/structure_upto_0.png", "metrics.json"):
         assert (tmp_path / "b" / name).exists()
     metrics = json.loads((tmp_path / "b" / "metrics.json").read_text())
@@ -279,8 +280,8 @@ def test_awkward_images_give_a_valid_structure_svg(kind, tmp_path):
         pixels = pixels.astype(np.uint8)
     path = tmp_path / "in.png"
     Image.fromarray(pixels).save(path)
-    metrics = run_pipeline(tmp_path / "run", tmp_path / "cache", f"input={path}", "canvas.size=64",
-                           "structure.iterations=3", "num_paths=16")
+    metrics = run_pipeline(tmp_path / "run", tmp_path / "cache", f"input={path}", *FAST, "canvas.size=64",
+                           "num_paths=16")
     scene = _valid_svg(tmp_path / "run", 16)
     if kind == "flat":
         assert metrics["structure_paths"] == 1 and metrics["structure_layers"] == 1

@@ -1,0 +1,152 @@
+"""Stage II, the export and the CLI contract end to end."""
+from __future__ import annotations
+
+import io
+import json
+import math
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from conftest import FAST, blocks_image, run_cli, run_pipeline
+from pipeline.cache import Cache
+from shapes import square
+from stages.visual import VisualRefinement, error_regions
+from vector.scene import Scene
+from vector.svg import from_svg
+
+SVG = "{http://www.w3.org/2000/svg}"
+
+
+def refinement(**overrides):
+    settings = dict(num_paths=10, iterations=3, cleanup_iterations=2)
+    settings.update(overrides)
+    stage = VisualRefinement(**settings)
+    stage._bg = torch.ones(3)
+    stage._scale, stage._area = 64 / 512, (64 / 512) ** 2
+    stage._visual_layer = 1
+    return stage
+
+
+def simple_scene():
+    scene = Scene(64, 64)
+    scene.append(square(-1, -1, 66), (0.9, 0.9, 0.9, 1.0), layer=0, frozen=True)
+    return scene
+
+
+def test_error_regions_are_ranked_by_size():
+    error = np.zeros((32, 32))
+    error[2:12, 2:12] = 0.5   # 100 px
+    error[20:25, 20:30] = 0.5  # 50 px, same bin
+    error[28:30, 0:3] = 0.9   # 6 px
+    regions = error_regions(error, bins=4, count=2, min_area=1)
+    assert [int(r.sum()) for r in regions] == [100, 50]
+    assert error_regions(np.zeros((8, 8)), bins=4, count=3, min_area=1) == []
+
+
+def test_removal_drops_a_path_hidden_behind_an_opaque_one():
+    scene = simple_scene()
+    scene.append(square(20, 20, 8), (1.0, 0.0, 0.0, 1.0), layer=1, role="visual")   # hidden
+    scene.append(square(10, 10, 30), (0.0, 0.0, 1.0, 1.0), layer=1, role="visual")  # in front
+    scene.append(square(50, 50, 8), (0.0, 1.0, 0.0, 1.0), layer=1, role="visual")   # visible
+    hidden_id = scene.paths[1].id
+    assert refinement().remove_invisible(scene) == 1
+    assert hidden_id not in [p.id for p in scene.paths] and len(scene) == 3
+
+
+def test_merging_joins_overlapping_paths_of_one_colour():
+    scene = simple_scene()
+    scene.append(square(10, 10, 20), (0.2, 0.5, 0.8, 1.0), layer=1, role="visual")
+    scene.append(square(20, 20, 20), (0.22, 0.5, 0.8, 1.0), layer=1, role="visual")
+    scene.append(square(45, 5, 10), (0.2, 0.5, 0.8, 1.0), layer=1, role="visual")  # apart: kept
+    assert refinement().merge_similar(scene) == 1
+    assert len(scene) == 3
+    merged = scene.paths[-1]
+    assert merged.fill[0].item() == pytest.approx(0.21, abs=1e-6)
+    from vector.raster import coverage
+    drawn = coverage([merged.points], 64, 64).masks()[0] >= 0.5
+    assert drawn[12, 12] and drawn[38, 38] and not drawn[5, 50]
+
+
+def test_stage_two_never_moves_structure_paths(tmp_path, image_file):
+    cache = tmp_path / "cache"
+    run_pipeline(tmp_path / "run", cache, f"input={image_file}", *FAST, "canvas.size=48", "num_paths=12")
+    lineage = json.loads((tmp_path / "run" / "lineage.json").read_text())
+    store = Cache(cache)
+    before = Scene.from_arrays(store.load(lineage["color"]["key"]))
+    after = Scene.from_arrays(store.load(lineage["visual"]["key"]))
+    frozen = [p for p in after.paths if p.frozen]
+    assert len(frozen) == len(before) > 0
+    for old, new in zip(before.paths, frozen):
+        assert torch.equal(old.points, new.points) and torch.equal(old.fill, new.fill) and old.id == new.id
+    assert len(after) > len(before)
+
+
+def test_end_to_end_run_folder_follows_the_contract(tmp_path, image_file):
+    out = tmp_path / "run"
+    result = run_cli(f"input={image_file}", *FAST, "canvas.size=64", "num_paths=16", "seed=3",
+                     f"hydra.run.dir={out}", cache=tmp_path / "cache")
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip().splitlines()[-1] == str(out / "final.svg")
+    root = ET.fromstring((out / "final.svg").read_text())
+    groups = [g for g in root.findall(f"{SVG}g") if g.get("id") != "background"]
+    assert groups and all(g.get("{http://www.inkscape.org/namespaces/inkscape}groupmode") == "layer" for g in groups)
+    paths = [p for g in groups for p in g.findall(f"{SVG}path")]
+    assert root.findall(f"{SVG}path") == []  # every path sits in a layer group
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert len(paths) == metrics["num_paths"] <= 16
+    assert {"mse", "psnr", "ssim", "num_paths", "num_layers", "seconds"} <= set(metrics)
+    assert 0 <= metrics["mse"] < 0.1 and metrics["psnr"] > 10 and -1 <= metrics["ssim"] <= 1
+    assert metrics["psnr"] == pytest.approx(10 * math.log10(1 / metrics["mse"]), abs=0.01)
+    assert metrics["num_layers"] == len({g.get("data-layer") for g in groups})
+    stages = ["load", "simplify", "segment", "layer_masks", "init_paths", "structure", "color", "visual", "export"]
+    assert set(stages) | {"total", "this_run"} <= set(metrics["seconds"])
+    lineage = json.loads((out / "lineage.json").read_text())
+    assert list(lineage) == stages
+    for record in lineage.values():
+        assert len(record["key"]) == 64 and record["status"] == "computed" and record["seconds"] >= 0
+    assert Image.open(out / "final.png").size == (64, 64)
+    assert sorted(p.name for p in (out / "levels").iterdir()) == [f"level_{i}.png" for i in range(5)]
+    upto = sorted((out / "layers").glob("upto_*.png"))
+    assert len(upto) == metrics["num_layers"]
+
+
+def test_independent_render_of_the_svg_matches_final_png(tmp_path, image_file):
+    resvg_py = pytest.importorskip("resvg_py")
+    out = tmp_path / "run"
+    run_pipeline(out, tmp_path / "cache", f"input={image_file}", *FAST, "canvas.size=128", "num_paths=24")
+    ours = np.asarray(Image.open(out / "final.png").convert("RGB"), dtype=np.float64) / 255
+    png = resvg_py.svg_to_bytes(svg_string=(out / "final.svg").read_text(), width=128, height=128)
+    theirs = np.asarray(Image.open(io.BytesIO(bytes(png))).convert("RGB"), dtype=np.float64) / 255
+    assert 10 * math.log10(1 / np.mean((ours - theirs) ** 2)) >= 35.0
+
+
+def test_path_count_sweep_reuses_upstream_stages(tmp_path, image_file):
+    sweep = tmp_path / "sweep"
+    result = run_cli("-m", f"input={image_file}", *FAST, "num_paths=8,12", f"hydra.sweep.dir={sweep}",
+                     cache=tmp_path / "cache")
+    assert result.returncode == 0, result.stderr
+    second = json.loads((sweep / "1" / "lineage.json").read_text())
+    assert all(second[name]["status"] == "hit" for name in ("load", "simplify", "segment", "layer_masks"))
+    assert all(second[name]["status"] == "computed" for name in ("init_paths", "visual", "export"))
+    for job, count in (("0", 8), ("1", 12)):
+        assert json.loads((sweep / job / "metrics.json").read_text())["num_paths"] <= count
+
+
+def test_flat_image_finishes_with_fewer_paths_and_says_so(tmp_path):
+    path = tmp_path / "flat.png"
+    Image.new("RGB", (40, 40), (30, 140, 200)).save(path)
+    metrics = run_pipeline(tmp_path / "run", tmp_path / "cache", f"input={path}", *FAST, "num_paths=20")
+    assert metrics["num_paths"] < 20 and "needed" in metrics["paths_note"]
+    assert metrics["mse"] < 1e-3
+
+
+@pytest.mark.parametrize("value", ["0", "-3", "2.5", "5000", "abc"])
+def test_bad_path_counts_exit_2(value, tmp_path, image_file):
+    result = run_cli(f"input={image_file}", *FAST, f"num_paths={value}", f"hydra.run.dir={tmp_path / 'r'}",
+                     cache=tmp_path / "cache")
+    assert result.returncode == 2
+    assert len(result.stderr.strip().splitlines()) == 1 and "num_paths" in result.stderr
