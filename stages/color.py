@@ -5,23 +5,24 @@
   (all the pixels it covers when too few are visible, the image mean when it covers none).
 - ``mse``: keep the shapes and optimise only the RGB fills against the input with Adam.
 
-Output artifact: the scene (frozen structure paths) and ``quantised`` (the k-means image,
-which Stage II reuses).
+Output artifact: the scene (frozen structure paths), ``quantised`` (the k-means image,
+which Stage II reuses), ``structure.svg`` and ``upto`` (renders of the accumulated layers).
 """
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
-import torch
 from tqdm import tqdm
 
 from pipeline import Stage, UserError
 from stages.images import save_png
-from vector.raster import composite, coverage, render_layers
-from vector.scene import Scene
-from vector.svg import to_svg
+
+# torch and the vector core are imported where they are used: a fully cached run never needs them.
+if TYPE_CHECKING:
+    from vector.scene import Scene
 
 
 def quantise(image: np.ndarray, k: int, seed: int, iterations: int = 20) -> tuple[np.ndarray, np.ndarray]:
@@ -52,6 +53,10 @@ class ColourFit(Stage):
         self.k, self.seed = int(k), int(seed)
 
     def run(self, scene: dict, image: dict) -> dict:
+        from vector.raster import render_layers
+        from vector.scene import Scene
+        from vector.svg import to_svg
+
         picture = image["image"]
         scene = Scene.from_arrays(scene)
         labels, palette = quantise(picture, self.k, self.seed)
@@ -59,14 +64,14 @@ class ColourFit(Stage):
         if len(scene):
             self.fit(scene, picture, quantised, labels, palette)
         scene.freeze()
-        return {**scene.to_arrays(), "quantised": quantised}
+        upto = np.stack([r.numpy() for r in render_layers(scene)]).astype(np.float32)
+        return {**scene.to_arrays(), "quantised": quantised, "structure.svg": to_svg(scene), "upto": upto}
 
     def report(self, artifact: dict, run_dir: Path) -> dict:
-        scene = Scene.from_arrays(artifact)
-        (run_dir / "structure.svg").write_text(to_svg(scene), encoding="utf-8")
-        for index, render in enumerate(render_layers(scene)):
-            save_png(render.numpy(), run_dir / "layers" / f"structure_upto_{index}.png")
-        return {"structure_paths": len(scene)}
+        (run_dir / "structure.svg").write_text(artifact["structure.svg"], encoding="utf-8")
+        for index, render in enumerate(artifact["upto"]):
+            save_png(render, run_dir / "layers" / f"structure_upto_{index}.png")
+        return {"structure_paths": int(len(artifact["scene_ids"]))}
 
 
 class DominantColour(ColourFit):
@@ -74,7 +79,7 @@ class DominantColour(ColourFit):
     comes from all its pixels (a few leftover slivers say little about a large shape;
     0 gives the paper's rule exactly)."""
 
-    VERSION = 1
+    VERSION = 2
 
     def __init__(self, k: int = 80, seed: int = 0, min_visible: float = 0.25):
         super().__init__(k, seed)
@@ -83,6 +88,10 @@ class DominantColour(ColourFit):
         self.min_visible = float(min_visible)
 
     def fit(self, scene, image, quantised, labels, palette):
+        import torch
+
+        from vector.raster import coverage
+
         with torch.no_grad():
             cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
             drawn = cov.masks().numpy() >= 0.5
@@ -103,7 +112,7 @@ class DominantColour(ColourFit):
 class MseColour(ColourFit):
     """Optimise RGB fills only (shapes fixed, alpha kept) against the input."""
 
-    VERSION = 1
+    VERSION = 2
 
     def __init__(self, iterations: int = 100, lr: float = 0.01, k: int = 80, seed: int = 0):
         super().__init__(k, seed)
@@ -112,6 +121,10 @@ class MseColour(ColourFit):
         self.iterations, self.lr = int(iterations), float(lr)
 
     def fit(self, scene, image, quantised, labels, palette):
+        import torch
+
+        from vector.raster import composite, coverage
+
         target = torch.as_tensor(image)
         with torch.no_grad():
             cov = coverage([p.points for p in scene.paths], scene.width, scene.height)

@@ -12,18 +12,17 @@ import math
 from pathlib import Path
 
 import numpy as np
-import torch
-from skimage.metrics import structural_similarity
 
 from pipeline import Stage
 from stages.images import save_png
-from vector.raster import render_layers, render_scene
-from vector.scene import Scene
-from vector.svg import from_svg, to_svg
+
+# torch and the vector core are imported where they are used: a fully cached run never needs them.
 
 
 def image_metrics(result: np.ndarray, target: np.ndarray) -> dict[str, float]:
     """MSE, PSNR (dB, peak 1) and SSIM of two (H, W, 3) images in [0, 1]."""
+    from skimage.metrics import structural_similarity
+
     mse = float(np.mean((result.astype(np.float64) - target) ** 2))
     psnr = 10 * math.log10(1.0 / mse) if mse > 0 else float("inf")
     side = min(result.shape[:2])
@@ -41,6 +40,12 @@ class ExportSvg(Stage):
         self.fill_rule = fill_rule
 
     def run(self, scene: dict, image: dict) -> dict:
+        import torch
+
+        from vector.raster import render_layers, render_scene
+        from vector.scene import Scene
+        from vector.svg import from_svg, to_svg
+
         written = to_svg(Scene.from_arrays(scene), self.background, self.fill_rule)
         back, _, _ = from_svg(written)
         with torch.no_grad():

@@ -9,15 +9,18 @@ of its mask in the layered masks.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import torch
 
 from pipeline import Stage, UserError
 from stages.images import length_scale
 from stages.layer_masks import select_structure
 from stages.segment import load_masks
-from vector.geometry import mask_to_polygon, polygon_to_points
-from vector.scene import Scene
+
+# torch and the vector core are imported where they are used: a fully cached run never needs them.
+if TYPE_CHECKING:
+    import torch
 
 
 def mean_colour(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -27,6 +30,8 @@ def mean_colour(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 def trace_path(mask: np.ndarray, epsilon: float, bridge_width: float) -> torch.Tensor:
     """The (3V, 2) cubic points of a mask's Douglas-Peucker outline, pixels."""
+    from vector.geometry import mask_to_polygon, polygon_to_points
+
     return polygon_to_points(mask_to_polygon(mask, epsilon, max(1, int(round(bridge_width)))))
 
 
@@ -43,6 +48,8 @@ class DouglasPeuckerInit(Stage):
         self.epsilon, self.bridge_width = float(epsilon), float(bridge_width)
 
     def run(self, layers: dict, image: dict) -> dict:
+        from vector.scene import Scene
+
         picture = image["image"]
         scale = length_scale(picture)
         masks = load_masks(layers)

@@ -18,28 +18,37 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 from tqdm import tqdm
 
 from pipeline import Stage, UserError
 from stages.images import REFERENCE_SIZE
 from stages.segment import load_masks
-from vector.raster import Coverage, composite, coverage
-from vector.scene import Scene
+
+# torch and the vector core are imported where they are used: a fully cached run never needs them.
+if TYPE_CHECKING:
+    from vector.raster import Coverage
+    from vector.scene import Scene
 
 log = logging.getLogger(__name__)
 
 
 def subset(cov: Coverage, keep: list[bool]) -> Coverage:
     """The same coverage with the paths not in ``keep`` left out of compositing."""
+    from vector.raster import Coverage
+
     boxes = [box if flag else (0, 0, 0, 0) for box, flag in zip(cov.boxes, keep)]
     return Coverage(cov.values, boxes, cov.offsets, cov.width, cov.height)
 
 
 def path_ious(scene: Scene, masks: np.ndarray) -> np.ndarray:
     """IoU of each path's coverage (>= 0.5) with the mask at the same position of ``masks``."""
+    import torch
+
+    from vector.raster import coverage
+
     with torch.no_grad():
         cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
         drawn = cov.masks().numpy() >= 0.5
@@ -65,6 +74,11 @@ class StructureOptimizer(Stage):
         self.seed, self.device = int(seed), device
 
     def run(self, scene: dict, layers: dict, image: dict) -> dict:
+        import torch
+
+        from vector.raster import composite, coverage
+        from vector.scene import Scene
+
         device = torch.device(self.device)
         scene = Scene.from_arrays(scene, device=device)
         masks = load_masks(layers)[[p.id for p in scene.paths]]

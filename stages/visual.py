@@ -22,17 +22,22 @@ from __future__ import annotations
 
 import logging
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 from scipy import ndimage
 from tqdm import tqdm
 
 from pipeline import Stage, UserError
 from stages.images import REFERENCE_SIZE, length_scale
 from stages.init_paths import trace_path
-from vector.raster import Coverage, composite, coverage
-from vector.scene import Scene
+
+# torch and the vector core are imported where they are used: a fully cached run never needs them.
+if TYPE_CHECKING:
+    import torch
+
+    from vector.raster import Coverage
+    from vector.scene import Scene
 
 log = logging.getLogger(__name__)
 
@@ -66,12 +71,19 @@ def error_regions(error: np.ndarray, bins: int, count: int, min_area: float) -> 
 
 def drawn_masks(scene: Scene) -> np.ndarray:
     """Each path's coverage >= 0.5 as booleans (P, H, W)."""
+    import torch
+
+    from vector.raster import coverage
+
     with torch.no_grad():
         cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
         return cov.masks().numpy() >= 0.5 if len(scene) else np.zeros((0, scene.height, scene.width), bool)
 
 
 def render_without(cov: Coverage, fills: torch.Tensor, background: torch.Tensor, skip: set[int]) -> torch.Tensor:
+    """The composite of ``cov`` with the paths in ``skip`` left out."""
+    from vector.raster import Coverage, composite
+
     boxes = [(0, 0, 0, 0) if k in skip else box for k, box in enumerate(cov.boxes)]
     return composite(Coverage(cov.values, boxes, cov.offsets, cov.width, cov.height), fills, background)
 
@@ -104,6 +116,10 @@ class VisualRefinement(Stage):
 
     # -- pieces of a round ----------------------------------------------------------------
     def _render(self, scene: Scene) -> torch.Tensor:
+        import torch
+
+        from vector.raster import composite, coverage
+
         with torch.no_grad():
             cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
             return composite(cov, torch.stack([p.fill for p in scene.paths]), self._bg)
@@ -133,6 +149,10 @@ class VisualRefinement(Stage):
 
     def optimise(self, scene: Scene, target: torch.Tensor, steps: int, label: str) -> list[float]:
         """Adam on the visual paths' points and fills against ``target``; return the losses."""
+        import torch
+
+        from vector.raster import composite, coverage
+
         movable = [k for k, p in enumerate(scene.paths) if not p.frozen]
         if not movable or steps == 0:
             return []
@@ -161,6 +181,10 @@ class VisualRefinement(Stage):
 
     def remove_invisible(self, scene: Scene) -> int:
         """Drop visual paths whose absence changes the render by <= the threshold."""
+        import torch
+
+        from vector.raster import composite, coverage
+
         threshold = self.remove_threshold * self._area
         with torch.no_grad():
             cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
@@ -179,6 +203,10 @@ class VisualRefinement(Stage):
 
     def merge_similar(self, scene: Scene) -> int:
         """Merge overlapping visual-layer paths of near-equal fill; return how many merges."""
+        import torch
+
+        from vector.scene import Scene
+
         candidates = [k for k, p in enumerate(scene.paths) if not p.frozen and p.layer == self._visual_layer]
         if len(candidates) < 2:
             return 0
@@ -208,6 +236,10 @@ class VisualRefinement(Stage):
 
     # -- the stage ----------------------------------------------------------------------
     def run(self, scene: dict, image: dict) -> dict:
+        import torch
+
+        from vector.scene import Scene
+
         device = torch.device(self.device)
         quantised = scene["quantised"]
         scene = Scene.from_arrays(scene, device=device)

@@ -1,8 +1,6 @@
 """Every option of every config group composes and its stage instantiates."""
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate

@@ -1,7 +1,6 @@
 """The cached DAG engine: hits, selective recomputation, damage, concurrency."""
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 from pathlib import Path

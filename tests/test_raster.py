@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from shapes import disc, square, star
-from vector.raster import coverage, render, render_layers, render_scene, scene_coverage
+from vector.raster import render, render_layers, render_scene, scene_coverage
 from vector.geometry import polygon_to_points
 from vector.scene import Scene
 

@@ -10,16 +10,16 @@ import pytest
 import torch
 from PIL import Image
 
-from conftest import FAST, blocks_image, run_pipeline
+from conftest import FAST, run_pipeline
 from stages.color import DominantColour, MseColour
 from stages.init_paths import DouglasPeuckerInit, trace_path
 from stages.layer_masks import LayerMasks, select_structure
 from stages.masks import clean, pack, pieces_of_labels
 from stages.segment import FelzenszwalbSegmenter, HierarchicalSegmenter, load_masks, merge_regions
-from stages.structure import StructureOptimizer, path_ious
-from vector.raster import composite, coverage, render
+from stages.structure import StructureOptimizer
+from vector.raster import composite, coverage
 from vector.scene import Scene
-from vector.svg import from_svg, to_svg
+from vector.svg import from_svg
 
 SIZE = 64
 yy, xx = np.mgrid[:SIZE, :SIZE]
@@ -84,7 +84,7 @@ def test_empty_segmentation_falls_back_to_background(caplog):
     with caplog.at_level(logging.WARNING):
         out = FelzenszwalbSegmenter(min_area=10 ** 6).run(levels={"levels": flat})
     assert len(out["mask_level"]) == 0 and "only the background" in caplog.text
-    masks, layers = load_masks(LayerMasks().run(masks=out)), None
+    masks = load_masks(LayerMasks().run(masks=out))
     assert masks.shape == (1, SIZE, SIZE) and masks.all()
 
 
@@ -282,7 +282,7 @@ def test_awkward_images_give_a_valid_structure_svg(kind, tmp_path):
     Image.fromarray(pixels).save(path)
     metrics = run_pipeline(tmp_path / "run", tmp_path / "cache", f"input={path}", *FAST, "canvas.size=64",
                            "num_paths=16")
-    scene = _valid_svg(tmp_path / "run", 16)
+    _valid_svg(tmp_path / "run", 16)
     if kind == "flat":
         assert metrics["structure_paths"] == 1 and metrics["structure_layers"] == 1
     assert metrics["structure_layers"] <= 8

@@ -11,12 +11,11 @@ import pytest
 import torch
 from PIL import Image
 
-from conftest import FAST, blocks_image, run_cli, run_pipeline
+from conftest import FAST, run_cli, run_pipeline
 from pipeline.cache import Cache
 from shapes import square
 from stages.visual import VisualRefinement, error_regions
 from vector.scene import Scene
-from vector.svg import from_svg
 
 SVG = "{http://www.w3.org/2000/svg}"
 

@@ -57,7 +57,7 @@ def to_svg(scene: Scene, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero")
         f'viewBox="0 0 {scene.width} {scene.height}">',
     ]
     if background is not None:
-        lines.append(f'  <g id="background" inkscape:groupmode="layer" inkscape:label="background">')
+        lines.append('  <g id="background" inkscape:groupmode="layer" inkscape:label="background">')
         lines.append(f'    <rect width="{scene.width}" height="{scene.height}" fill="{_hex(background)}"/>')
         lines.append("  </g>")
     # Consecutive paths of one layer form a group; the back-to-front order is kept even
