@@ -7,6 +7,7 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from conftest import REPO
+from pipeline import UserError
 
 CONF = REPO / "conf"
 # Groups whose options are Hydra's own machinery rather than stages.
@@ -24,12 +25,23 @@ def compose_with(*overrides):
         return compose(config_name="config", overrides=list(overrides))
 
 
+# Options backed by model weights: without the weights they must refuse with a UserError
+# (tests/test_models.py instantiates them on tiny models).
+NEEDS_WEIGHTS = {("simplifier", "sds"), ("segmenter", "sam")}
+
+
 @pytest.mark.parametrize("group, option", list(group_options()))
-def test_option_composes_and_instantiates(group, option, image_file):
+def test_option_composes_and_instantiates(group, option, image_file, monkeypatch):
+    monkeypatch.setenv("HF_HUB_OFFLINE", "1")
     cfg = compose_with(f"{group}={option}", f"input={image_file}", "canvas.size=32")
     for name, spec in cfg.method.stages.items():
         node = OmegaConf.select(cfg, spec.config)
         assert node is not None and "_target_" in node, f"{group}={option}: stage {name} has no config"
+        if (group, option) in NEEDS_WEIGHTS and spec.config == group:
+            with pytest.raises(Exception) as failure:
+                instantiate(node, _convert_="all")
+            assert isinstance(failure.value.__cause__ or failure.value, UserError)
+            continue
         stage = instantiate(node, _convert_="all")
         assert callable(stage.run)
 
