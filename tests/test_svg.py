@@ -89,7 +89,7 @@ def test_external_svg_with_lines_relative_commands_and_style():
     )
     scene, background, rule = from_svg(svg)
     assert (scene.width, scene.height) == (40, 30) and background is None
-    assert len(scene) == 3
+    assert len(scene) == 2 and scene.paths[1].contours == [4, 3]
     first = scene.paths[0]
     assert first.num_segments == 4
     assert torch.allclose(first.points[[0, 3, 6, 9]], torch.tensor([[10.0, 5], [30, 5], [30, 25], [10, 25]]))
@@ -98,7 +98,7 @@ def test_external_svg_with_lines_relative_commands_and_style():
     assert torch.allclose(relative.points[[0, 3, 6, 9]], torch.tensor([[2.0, 2], [8, 2], [8, 8], [2, 8]]))
     assert relative.fill[3] == pytest.approx(0.5) and relative.layer == 0
     # The open subpath is closed with a straight segment back to its start.
-    assert scene.paths[2].num_segments == 3
+    assert relative.num_segments == 7
     image = render_scene(scene)
     assert torch.allclose(image[15, 20], torch.tensor([1.0, 0.0, 0.0]))
 
@@ -114,10 +114,25 @@ def test_path_data_round_trips_through_the_parser():
 
 @pytest.mark.parametrize("text, message", [
     ('<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 9 9"><path d="M1 1 L" /></svg>', "malformed"),
-    ('<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 9 9"><path d="M1 1 L2 2" transform="scale(2)"/></svg>', "transform"),
+    ('<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 9 9"><path d="M1 1 L2 2" transform="scale(2)"/></svg>', "only translate"),
     ('<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 9 9"><path d="M1 1 L2 2" fill="url(#g)"/></svg>', "flat colours"),
     ("<html/>", "not an SVG"),
 ])
 def test_unsupported_svg_raises_clearly(text, message):
     with pytest.raises(ValueError, match=message):
         from_svg(text)
+
+
+def test_holes_and_translations_survive_a_round_trip():
+    ring = ('<svg xmlns="http://www.w3.org/2000/svg" width="40" height="40"><g transform="translate(2, 3)">'
+            '<path d="M0 0 L30 0 L30 30 L0 30 Z M10 10 L10 20 L20 20 L20 10 Z" fill="#000000" '
+            'transform="translate(1,0)" fill-rule="evenodd"/></g></svg>')
+    scene, _, rule = from_svg(ring)
+    assert rule == "evenodd" and len(scene) == 1 and scene.paths[0].contours == [4, 4]
+    image = render_scene(scene, fill_rule=rule)
+    assert image[5, 5, 0] < 0.01           # inside the outer square (moved by 3, 3)
+    assert image[3 + 15, 3 + 15, 0] > 0.99  # the hole
+    back, _, _ = from_svg(to_svg(scene, fill_rule=rule))
+    assert back.paths[0].contours == [4, 4]
+    assert torch.allclose(back.paths[0].points, scene.paths[0].points, atol=1e-3)
+    assert torch.allclose(render_scene(back, fill_rule=rule), image, atol=1e-6)

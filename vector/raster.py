@@ -66,37 +66,51 @@ class Coverage:
                 self.values.new_zeros(0, self.height, self.width)
 
 
-def _check(points: Sequence[torch.Tensor], ids: Sequence | None) -> None:
+def _contour_sizes(points: Sequence[torch.Tensor], contours: Sequence | None) -> list[list[int]]:
+    """Segments per closed contour of each path (one contour of all its segments by default)."""
+    if contours is None:
+        return [[p.shape[0] // 3] for p in points]
+    return [[int(c) for c in sizes] if sizes is not None else [p.shape[0] // 3] for p, sizes in zip(points, contours)]
+
+
+def _check(points: Sequence[torch.Tensor], sizes: list[list[int]], ids: Sequence | None) -> None:
     for k, p in enumerate(points):
         name = f"path {ids[k] if ids is not None else k}"
         if p.ndim != 2 or p.shape[-1] != 2 or p.shape[0] < 3 or p.shape[0] % 3:
             raise ValueError(f"{name}: points must be (3S, 2) with S >= 1 segments, got {tuple(p.shape)}")
+        if sum(sizes[k]) != p.shape[0] // 3 or min(sizes[k]) < 1:
+            raise ValueError(f"{name}: contour sizes {sizes[k]} do not split its {p.shape[0] // 3} segments")
         if not torch.isfinite(p).all():
             raise ValueError(f"{name}: points contain NaN or infinity")
 
 
-def _polylines(points: Sequence[torch.Tensor]):
-    """Sample all paths; return vertices (E, 2), next-vertex index (E,), path of each (E,)."""
+def _polylines(points: Sequence[torch.Tensor], sizes: list[list[int]]):
+    """Sample all paths; return vertices (E, 2), next-vertex index (E,), path of each (E,).
+
+    A path is one or more closed contours; contour c owns a run of consecutive segments,
+    and its last segment (and last polyline vertex) wraps to its own first point.
+    """
     device = points[0].device
-    control = torch.cat(list(points))  # (sum 3S, 2)
-    segments = torch.tensor([p.shape[0] // 3 for p in points], device=device)
-    path_of_segment = torch.repeat_interleave(torch.arange(len(points), device=device), segments)
-    segment_start = torch.cumsum(segments, 0) - segments  # first segment of each path
-    local = torch.arange(int(segments.sum()), device=device) - segment_start[path_of_segment]
-    base = 3 * segment_start[path_of_segment]  # first control point of the path
-    count = 3 * segments[path_of_segment]
+    control = torch.cat(list(points))  # (sum 3S, 2); global point index = 3 x global segment index
+    per_contour = torch.tensor([n for path in sizes for n in path], device=device)
+    path_of_contour = torch.repeat_interleave(torch.arange(len(points), device=device),
+                                              torch.tensor([len(path) for path in sizes], device=device))
+    contour_of_segment = torch.repeat_interleave(torch.arange(per_contour.shape[0], device=device), per_contour)
+    contour_start = torch.cumsum(per_contour, 0) - per_contour  # first segment of each contour
+    local = torch.arange(int(per_contour.sum()), device=device) - contour_start[contour_of_segment]
+    base = 3 * contour_start[contour_of_segment]
+    count = 3 * per_contour[contour_of_segment]
     offsets = torch.arange(4, device=device)
     index = base[:, None] + (3 * local[:, None] + offsets) % count[:, None]  # (nseg, 4)
     t = torch.arange(SAMPLES, device=device, dtype=control.dtype) / SAMPLES
     mt = 1 - t
     basis = torch.stack([mt ** 3, 3 * mt ** 2 * t, 3 * mt * t ** 2, t ** 3], dim=1)  # (K, 4)
     vertices = torch.einsum("kj,sjd->skd", basis, control[index]).reshape(-1, 2)
-    path_of_vertex = torch.repeat_interleave(path_of_segment, SAMPLES)
-    vertex_count = segments * SAMPLES
+    path_of_vertex = torch.repeat_interleave(path_of_contour[contour_of_segment], SAMPLES)
+    vertex_count = per_contour * SAMPLES
     vertex_start = torch.cumsum(vertex_count, 0) - vertex_count
     following = torch.arange(vertices.shape[0], device=device) + 1
-    last = vertex_start + vertex_count - 1
-    following[last] = vertex_start
+    following[vertex_start + vertex_count - 1] = vertex_start
     return vertices, following, path_of_vertex
 
 
@@ -118,10 +132,11 @@ def _segment_distance(px, py, ax, ay, bx, by, eps: float = 0.0):
 
 
 def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule: str = "nonzero",
-             ids: Sequence | None = None) -> Coverage:
+             ids: Sequence | None = None, contours: Sequence | None = None) -> Coverage:
     """Anti-aliased coverage of each closed path, differentiable in ``points`` (pixels).
 
-    Raises ``ValueError`` naming the path (its id from ``ids`` or its index) for NaN or
+    ``contours`` gives, per path, the segment counts of its closed contours (None: one
+    contour), so a path can have holes or several pieces under its fill rule. Raises ``ValueError`` naming the path (its id from ``ids`` or its index) for NaN or
     infinite points or fewer than one segment.
     """
     if fill_rule not in FILL_RULES:
@@ -129,9 +144,10 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
     points = list(points)
     if not points:
         return Coverage(torch.zeros(0), [], [], width, height)
-    _check(points, ids)
+    sizes = _contour_sizes(points, contours)
+    _check(points, sizes, ids)
     device = points[0].device
-    vertices, following, path_of_vertex = _polylines(points)
+    vertices, following, path_of_vertex = _polylines(points, sizes)
     num_paths = len(points)
 
     with torch.no_grad():
@@ -282,7 +298,8 @@ def composite(cov: Coverage, fills: torch.Tensor, background: torch.Tensor | Non
 
 
 def render(points: Sequence[torch.Tensor], fills: torch.Tensor | Sequence[torch.Tensor], width: int, height: int,
-           background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero", ids: Sequence | None = None) -> torch.Tensor:
+           background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero", ids: Sequence | None = None,
+           contours: Sequence | None = None) -> torch.Tensor:
     """Render closed paths (back to front) to an (H, W, 3) image in [0, 1].
 
     ``points``: per path a (3S, 2) tensor in pixels; ``fills``: (P, 4) RGBA in [0, 1] (or a
@@ -296,7 +313,7 @@ def render(points: Sequence[torch.Tensor], fills: torch.Tensor | Sequence[torch.
     if not torch.isfinite(fills).all():
         bad = int((~torch.isfinite(fills)).any(1).nonzero()[0])
         raise ValueError(f"path {ids[bad] if ids is not None else bad}: fill contains NaN or infinity")
-    cov = coverage(points, width, height, fill_rule, ids)
+    cov = coverage(points, width, height, fill_rule, ids, contours)
     return composite(cov, fills, background)
 
 
@@ -305,7 +322,7 @@ def render_scene(scene, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero", 
     paths = scene.paths if paths is None else paths
     fills = torch.stack([p.fill for p in paths]) if paths else torch.zeros(0, 4)
     return render([p.points for p in paths], fills, scene.width, scene.height, background, fill_rule,
-                  ids=[p.id for p in paths])
+                  ids=[p.id for p in paths], contours=[p.contours for p in paths])
 
 
 def render_layers(scene, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero") -> list[torch.Tensor]:
@@ -317,4 +334,5 @@ def render_layers(scene, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero")
 
 def scene_coverage(scene, fill_rule: str = "nonzero") -> Coverage:
     """Per-path coverage of a scene's paths, in scene order."""
-    return coverage([p.points for p in scene.paths], scene.width, scene.height, fill_rule, [p.id for p in scene.paths])
+    return coverage([p.points for p in scene.paths], scene.width, scene.height, fill_rule, [p.id for p in scene.paths],
+                    [p.contours for p in scene.paths])

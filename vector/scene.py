@@ -2,7 +2,9 @@
 
 A path with S segments stores ``points`` as a (3S, 2) float tensor in pixels:
 ``P0 c0 d0 P1 c1 d1 ... P(S-1) c(S-1) d(S-1)``; segment i runs from ``P_i`` through the
-controls ``c_i, d_i`` to ``P_(i+1)``, and the last one closes back to ``P0``. ``fill`` is
+controls ``c_i, d_i`` to ``P_(i+1)``, and the last one closes back to ``P0``. A path may
+instead hold several closed contours (holes, pieces): ``contours`` lists their segment
+counts, each contour closing back to its own first point. ``fill`` is
 RGBA in [0, 1]. ``layer`` numbers layers from the back, ``role`` says which stage owns the
 path (``structure`` or ``visual``), ``id`` is stable across stages and files.
 """
@@ -25,13 +27,15 @@ class Path:
     role: str = "structure"
     id: int = 0
     frozen: bool = False
+    contours: list[int] | None = None  # segments per closed contour; None = one contour
 
     @property
     def num_segments(self) -> int:
         return self.points.shape[0] // 3
 
     def clone(self) -> "Path":
-        return Path(self.points.detach().clone(), self.fill.detach().clone(), self.layer, self.role, self.id, self.frozen)
+        return Path(self.points.detach().clone(), self.fill.detach().clone(), self.layer, self.role, self.id, self.frozen,
+                    None if self.contours is None else list(self.contours))
 
 
 @dataclass
@@ -50,11 +54,13 @@ class Scene:
     def next_id(self) -> int:
         return max((path.id for path in self.paths), default=-1) + 1
 
-    def append(self, points, fill, layer: int = 0, role: str = "structure", frozen: bool = False) -> Path:
+    def append(self, points, fill, layer: int = 0, role: str = "structure", frozen: bool = False,
+               contours: list[int] | None = None) -> Path:
         """Add a path in front of all others, with a fresh id; return it."""
         if role not in ROLES:
             raise ValueError(f"role must be one of {ROLES}, not {role!r}")
-        path = Path(_as_points(points), _as_fill(fill), int(layer), role, self.next_id(), frozen)
+        contours = None if contours is None or len(contours) <= 1 else [int(c) for c in contours]
+        path = Path(_as_points(points), _as_fill(fill), int(layer), role, self.next_id(), frozen, contours)
         self.paths.append(path)
         return path
 
@@ -100,6 +106,8 @@ class Scene:
             f"{prefix}_roles": np.array([p.role for p in paths], dtype="<U16"),
             f"{prefix}_ids": np.array([p.id for p in paths], np.int64),
             f"{prefix}_frozen": np.array([p.frozen for p in paths], bool),
+            f"{prefix}_contours": np.array([n for p in paths for n in (p.contours or [p.num_segments])], np.int64),
+            f"{prefix}_num_contours": np.array([len(p.contours or [0]) for p in paths], np.int64),
             f"{prefix}_canvas": [self.width, self.height],
         }
 
@@ -116,6 +124,10 @@ class Scene:
                 chunks, arrays[f"{prefix}_layers"], arrays[f"{prefix}_roles"], arrays[f"{prefix}_ids"],
                 arrays[f"{prefix}_frozen"]))
         ]
+        if f"{prefix}_num_contours" in arrays:
+            sizes = np.split(np.asarray(arrays[f"{prefix}_contours"]), np.cumsum(arrays[f"{prefix}_num_contours"])[:-1])
+            for path, contour in zip(paths, sizes):
+                path.contours = [int(c) for c in contour] if len(contour) > 1 else None
         return cls(int(width), int(height), paths)
 
 

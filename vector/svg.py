@@ -3,7 +3,8 @@
 The SVG's ``viewBox`` is the canvas in pixels. Each layer is a ``<g>`` that Inkscape shows
 as a layer; each path is ``M P0 C c d P1 ... Z`` with its fill, fill-opacity and an
 explicit fill-rule. The reader takes what this module writes and plain external SVGs made
-of M/L/H/V/C/Z paths (absolute or relative) with flat fills; every subpath becomes a path.
+of M/L/H/V/C/Z paths (absolute or relative) with flat fills and translate transforms; the
+subpaths of one element become the contours of one path (holes keep working).
 """
 from __future__ import annotations
 
@@ -31,16 +32,21 @@ def _hex(rgb) -> str:
     return f"#{r:02x}{g:02x}{b:02x}"
 
 
-def path_data(points: torch.Tensor | np.ndarray) -> str:
-    """The ``d`` attribute of a closed cubic path, points (3S, 2) in pixels."""
+def path_data(points: torch.Tensor | np.ndarray, contours: list[int] | None = None) -> str:
+    """The ``d`` attribute of a closed cubic path, points (3S, 2) in pixels; one
+    ``M ... Z`` per contour (``contours``: segments per contour, None = one)."""
     pts = np.asarray(points.detach().cpu() if isinstance(points, torch.Tensor) else points, dtype=np.float64)
-    segments = len(pts) // 3
     pair = lambda p: f"{_number(p[0])} {_number(p[1])}"  # noqa: E731
-    parts = [f"M {pair(pts[0])}"]
-    for i in range(segments):
-        end = pts[(3 * i + 3) % len(pts)]
-        parts.append(f"C {pair(pts[3 * i + 1])} {pair(pts[3 * i + 2])} {pair(end)}")
-    parts.append("Z")
+    parts = []
+    start = 0
+    for segments in contours or [len(pts) // 3]:
+        block = pts[3 * start: 3 * (start + segments)]
+        parts.append(f"M {pair(block[0])}")
+        for i in range(segments):
+            end = block[(3 * i + 3) % len(block)]
+            parts.append(f"C {pair(block[3 * i + 1])} {pair(block[3 * i + 2])} {pair(end)}")
+        parts.append("Z")
+        start += segments
     return " ".join(parts)
 
 
@@ -78,7 +84,7 @@ def to_svg(scene: Scene, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero")
         for path in paths:
             fill = path.fill.detach().cpu().numpy().astype(np.float64)
             lines.append(
-                f'    <path id="path-{path.id}" data-role="{path.role}" d="{path_data(path.points)}" '
+                f'    <path id="path-{path.id}" data-role="{path.role}" d="{path_data(path.points, path.contours)}" '
                 f'fill="{_hex(fill[:3])}" fill-opacity="{_number(float(np.clip(fill[3], 0, 1)))}" '
                 f'fill-rule="{fill_rule}"/>'
             )
@@ -216,6 +222,16 @@ def _style(element) -> dict[str, str]:
     return attributes
 
 
+def _translation(transform: str | None) -> np.ndarray:
+    """The offset of a ``translate(x[, y])`` transform; other transforms are refused."""
+    if not transform or not transform.strip():
+        return np.zeros(2)
+    match = re.fullmatch(r"\s*translate\(\s*([-+\d.eE]+)(?:[\s,]+([-+\d.eE]+))?\s*\)\s*", transform)
+    if not match:
+        raise ValueError(f"transform {transform!r} is not supported (only translate); flatten it first")
+    return np.array([float(match.group(1)), float(match.group(2) or 0.0)])
+
+
 def _local(tag: str) -> str:
     return tag.rsplit("}", 1)[-1]
 
@@ -225,7 +241,7 @@ def from_svg(text: str) -> tuple[Scene, tuple[float, float, float] | None, str]:
 
     Layers: every ``<g>`` that holds paths directly is a layer, numbered back to front
     (``data-layer`` when present). Raises ``ValueError`` for what cannot be represented
-    (transforms, gradients, arcs).
+    (transforms other than translate, gradients, arcs).
     """
     root = ET.fromstring(text)
     if _local(root.tag) != "svg":
@@ -242,11 +258,10 @@ def from_svg(text: str) -> tuple[Scene, tuple[float, float, float] | None, str]:
     rules = set()
     group_layers: dict[int, int] = {}
 
-    def visit(element, inherited: dict[str, str], group):
+    def visit(element, inherited: dict[str, str], group, offset):
         nonlocal background
         attributes = {**inherited, **{k: v for k, v in _style(element).items() if k.startswith("fill") or k == "opacity"}}
-        if "transform" in element.attrib:
-            raise ValueError("transforms are not supported; flatten them first")
+        offset = offset + _translation(element.attrib.get("transform"))
         tag = _local(element.tag)
         if tag in ("defs", "title", "desc", "metadata"):
             return
@@ -269,17 +284,22 @@ def from_svg(text: str) -> tuple[Scene, tuple[float, float, float] | None, str]:
                     group_layers[key] = int(declared) if declared is not None else len(group_layers)
                 layer = group_layers[key]
             role = element.attrib.get("data-role", "structure")
-            for points in parse_path_data(element.attrib.get("d", "")):
-                path = scene.append(points, (*colour, alpha), layer=layer, role=role if role in ("structure", "visual") else "structure")
-                match = re.fullmatch(r"path-(\d+)", element.attrib.get("id", ""))
-                if match and all(p.id != int(match.group(1)) for p in scene.paths[:-1]):
-                    path.id = int(match.group(1))
+            subpaths = parse_path_data(element.attrib.get("d", ""))
+            if not subpaths:
+                return
+            points = np.concatenate(subpaths) + offset
+            path = scene.append(points, (*colour, alpha), layer=layer,
+                                role=role if role in ("structure", "visual") else "structure",
+                                contours=[len(sub) // 3 for sub in subpaths])
+            match = re.fullmatch(r"path-(\d+)", element.attrib.get("id", ""))
+            if match and all(p.id != int(match.group(1)) for p in scene.paths[:-1]):
+                path.id = int(match.group(1))
             return
         for child in element:
-            visit(child, attributes, element if tag == "g" else group)
+            visit(child, attributes, element if tag == "g" else group, offset)
 
     for child in root:
-        visit(child, {}, None)
+        visit(child, {}, None, np.zeros(2))
     if len(rules) > 1:
         raise ValueError(f"the SVG mixes fill rules {sorted(rules)}; one rule per scene is supported")
     return scene, background, rules.pop() if rules else "nonzero"
