@@ -19,6 +19,41 @@ MAX_PATHS = 4096
 log = logging.getLogger("layervec")
 
 
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".tif", ".tiff")
+
+
+def _images_in(folder) -> str:
+    """The image files of ``folder``, comma-separated, as a sweep over ``input``."""
+    path = Path(str(folder)).expanduser()
+    files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) if path.is_dir() else []
+    if not files:
+        # A sweep over nothing would silently run nothing.
+        return str(path / "(no images here)")
+    return ",".join(str(p.absolute()) for p in files)
+
+
+def _live_steps(total, num_paths, schedule) -> int:
+    """The step budget shared equally by the blocks LIVE needs to reach ``num_paths``."""
+    blocks, count = 0, 0
+    while count < int(num_paths):
+        count += int(schedule[min(blocks, len(schedule) - 1)])
+        blocks += 1
+    return max(1, int(total) // max(1, blocks))
+
+
+def register_resolvers() -> None:
+    """Config helpers: ``${images:DIR}``, ``${live_steps:...}``, ``${share:T,a,b}`` (T*a//b)."""
+    from omegaconf import OmegaConf
+
+    for name, function in {
+        "images": _images_in,
+        "live_steps": _live_steps,
+        "share": lambda total, a, b: int(total) * int(a) // int(b),
+        "rest_of_share": lambda total, a, b: int(total) - int(total) * int(a) // int(b),
+    }.items():
+        OmegaConf.register_new_resolver(name, function, replace=True)
+
+
 def check_settings(cfg) -> None:
     """Reject top-level settings that make no sense, with a one-line reason."""
     from pipeline import UserError
@@ -63,6 +98,8 @@ def execute(cfg, run_dir: Path) -> dict:
 def _main():
     import hydra
     from hydra.core.hydra_config import HydraConfig
+
+    register_resolvers()
 
     @hydra.main(version_base="1.3", config_path="conf", config_name="config")
     def main(cfg) -> None:

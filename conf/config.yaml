@@ -80,3 +80,43 @@ export:
   _target_: stages.export.ExportSvg
   background: ${canvas.background}
   fill_rule: nonzero
+
+# The same figures for every method (stages/evaluate.py); the VeC masks come from this
+# segmentation of the input, whatever segmenter the method itself uses.
+evaluation:
+  segmenter:                # coarse: the masks stand for objects, as the paper's semantic masks do
+    _target_: stages.segment.FelzenszwalbSegmenter
+    scale: 4000
+    sigma: 0.8
+    min_size: 2000
+    min_area: 2000
+  metrics:
+    _target_: stages.evaluate.Evaluate
+    vec_masks: 4            # random masks of the input's segmentation per image
+    vec_inside: 0.85        # a path counts as inside a mask above this share of its area
+    vec_touch: 0.05         # ... and as interacting with it above this share (edge slivers do not count)
+    vec_min_share: 0.02     # masks smaller than this share of the canvas are not drawn
+    seed: ${seed}
+    caption: null           # for CLIP similarity (needs local CLIP weights)
+    clip_model: openai/clip-vit-base-patch32
+    fill_rule: ${export.fill_rule}
+
+# Baselines (conf/method/diffvg.yaml, live.yaml, onr.yaml, vtracer.yaml). Every
+# differentiable method gets the same budget of optimisation steps as the layered one:
+# 50 structure + 5 x 100 visual + 4 x 50 clean-up = 750.
+baselines:
+  iterations: 750
+  random_paths:
+    _target_: stages.baselines.RandomPaths
+    num_paths: ${num_paths}
+    multiplier: 1.0
+    segments: 4
+    radius: [0.02, 0.1]     # share of the canvas
+    seed: ${seed}
+  vtracer:
+    _target_: stages.baselines.VTracer
+    colormode: color
+    filter_speckle: 4
+    color_precision: 6
+    layer_difference: 16
+    mode: spline

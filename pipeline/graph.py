@@ -7,7 +7,8 @@ A graph is declared as an ordered mapping of nodes::
       simplify: {config: simplifier, inputs: {image: load}}
 
 ``config`` names the config node that instantiates the stage (``_target_`` plus its
-parameters); ``inputs`` maps the stage's ``run`` arguments to upstream node names.
+parameters); ``inputs`` maps the stage's ``run`` arguments to upstream node names;
+``report: false`` keeps a helper node's files and figures out of the run folder.
 """
 from __future__ import annotations
 
@@ -39,6 +40,7 @@ class Node:
     inputs: dict[str, str]
     stage: Stage | None = None
     key: str = ""
+    report: bool = True  # False: the node's files and figures stay out of the run folder
 
 
 @dataclass
@@ -83,7 +85,7 @@ class Graph:
             params = OmegaConf.to_container(stage_cfg, resolve=True)
             target = params.pop("_target_")
             inputs = dict(spec.get("inputs") or {})
-            nodes.append(Node(name=name, target=target, params=params, inputs=inputs))
+            nodes.append(Node(name=name, target=target, params=params, inputs=inputs, report=bool(spec.get("report", True))))
         return cls(nodes, cache)
 
     # -- keys --------------------------------------------------------------------
@@ -185,7 +187,7 @@ class Graph:
         metrics: dict[str, Any] = {}
         for name, node in self.nodes.items():
             stage = self._instantiate(node)
-            if type(stage).report is Stage.report:
+            if not node.report or type(stage).report is Stage.report:
                 continue
             metrics.update(stage.report(self.artifact(name), run_dir) or {})
         return metrics

@@ -34,8 +34,9 @@ class Segmenter(Stage):
         """Label images (int (H, W), one per granularity) of one level, float RGB in [0, 1]."""
         raise NotImplementedError
 
-    def run(self, levels: dict) -> dict:
-        stack = levels["levels"]
+    def run(self, levels: dict | None = None, image: dict | None = None) -> dict:
+        """Segment every level of ``levels`` (or the single ``image``, for evaluation)."""
+        stack = levels["levels"] if levels is not None else image["image"][None]
         height, width = stack.shape[1:3]
         min_area = self.min_area * length_scale(stack[0]) ** 2
         masks, origin = [], []

@@ -10,6 +10,11 @@ covering at least ``insert_cover`` of a structure path while being more than
 ``insert_area_ratio`` times its area goes just behind that path, in its layer; the others go
 into the visual layer in front.
 
+With ``schedule`` (a list of block sizes, the last repeated) the rounds add those blocks
+instead, until ``num_paths`` (LIVE's schedule); ``cleanup: false`` skips the clean-up;
+``init_shape: circle`` starts each new path as a circle of the region's area at its
+centroid (LIVE) instead of the region's traced outline.
+
 Only visual paths are optimised (points and RGBA, Adam on the MSE to the input); the
 frozen structure paths are not touched. After every round but the last: paths whose
 removal changes the render by at most ``remove_threshold`` (sum of absolute differences
@@ -98,7 +103,7 @@ class VisualRefinement(Stage):
                  insert_cover: float = 0.7, insert_area_ratio: float = 1.1, remove_threshold: float = 7.0,
                  merge_min_overlap: float = 3.0, merge_colour_distance: float = 0.1, lr_points: float = 1.0,
                  lr_colours: float = 0.01, betas=(0.9, 0.9), eps: float = 1e-6, background=(1.0, 1.0, 1.0),
-                 device: str = "cpu"):
+                 schedule=None, cleanup: bool = True, init_shape: str = "trace", device: str = "cpu"):
         if rounds < 1 or not 0 < add_fraction <= 1 or bins < 1:
             raise UserError("visual.rounds and visual.bins must be >= 1, visual.add_fraction in (0, 1]")
         if iterations < 0 or cleanup_iterations < 0:
@@ -112,7 +117,12 @@ class VisualRefinement(Stage):
         self.merge_colour_distance = float(merge_colour_distance)
         self.lr_points, self.lr_colours, self.betas, self.eps = float(lr_points), float(lr_colours), tuple(betas), float(eps)
         self.background = tuple(float(c) for c in background)
-        self.device = device
+        self.schedule = None if schedule is None else [int(n) for n in schedule]
+        if self.schedule is not None and (not self.schedule or min(self.schedule) < 1):
+            raise UserError("visual.schedule must be a list of positive block sizes")
+        if init_shape not in ("trace", "circle"):
+            raise UserError(f"visual.init_shape must be trace or circle, got {init_shape!r}")
+        self.cleanup, self.init_shape, self.device = bool(cleanup), init_shape, device
 
     # -- pieces of a round ----------------------------------------------------------------
     def _render(self, scene: Scene) -> torch.Tensor:
@@ -121,8 +131,10 @@ class VisualRefinement(Stage):
         from vector.raster import composite, coverage
 
         with torch.no_grad():
-            cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
-            return composite(cov, torch.stack([p.fill for p in scene.paths]), self._bg)
+            cov = coverage([p.points for p in scene.paths], scene.width, scene.height,
+                           contours=[p.contours for p in scene.paths])
+            fills = torch.stack([p.fill for p in scene.paths]) if scene.paths else torch.zeros(0, 4)
+            return composite(cov, fills, self._bg)
 
     def add_paths(self, scene: Scene, count: int, image: np.ndarray, quantised: np.ndarray) -> int:
         """Add up to ``count`` paths at the largest error regions; return how many were added."""
@@ -131,9 +143,9 @@ class VisualRefinement(Stage):
         regions = error_regions(error, self.bins, count, self.min_region_area * self._area)
         structure = [k for k, p in enumerate(scene.paths) if p.frozen]
         structure_masks = drawn_masks(scene.select(lambda p: p.frozen))
-        structure_areas = structure_masks.reshape(len(structure_masks), -1).sum(1)
+        structure_areas = structure_masks.reshape(len(structure_masks), scene.width * scene.height).sum(1)
         for region in regions:
-            points = trace_path(region, self.epsilon * self._scale, self.bridge_width * self._scale)
+            points = self.new_path(region)
             fill = (*image[region].mean(0), 1.0)
             area = region.sum()
             host = None
@@ -146,6 +158,17 @@ class VisualRefinement(Stage):
                 scene.insert(host, points, fill, layer=scene.paths[host].layer, role="visual")
                 structure = [k + (k >= host) for k in structure]
         return len(regions)
+
+    def new_path(self, region: np.ndarray):
+        """A path for an error region: its traced outline, or (LIVE) a circle of equal area
+        at its centroid."""
+        if self.init_shape == "trace":
+            return trace_path(region, self.epsilon * self._scale, self.bridge_width * self._scale)
+        from vector.geometry import circle_points
+
+        rows, cols = np.nonzero(region)
+        radius = max(1.0, float(np.sqrt(len(rows) / np.pi)))
+        return circle_points(float(cols.mean()) + 0.5, float(rows.mean()) + 0.5, radius)
 
     def optimise(self, scene: Scene, target: torch.Tensor, steps: int, label: str) -> list[float]:
         """Adam on the visual paths' points and fills against ``target``; return the losses."""
@@ -186,6 +209,8 @@ class VisualRefinement(Stage):
         from vector.raster import composite, coverage
 
         threshold = self.remove_threshold * self._area
+        if not scene.paths:
+            return 0
         with torch.no_grad():
             cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
             fills = torch.stack([p.fill for p in scene.paths])
@@ -234,6 +259,17 @@ class VisualRefinement(Stage):
             scene.append(points, fill, layer=self._visual_layer, role="visual")
         return len(merged)
 
+    def blocks(self, start: int) -> list[int] | None:
+        """Block sizes from ``schedule`` until ``num_paths`` (the last one repeats), or None."""
+        if self.schedule is None:
+            return None
+        blocks, total = [], start
+        while total < self.num_paths:
+            size = self.schedule[min(len(blocks), len(self.schedule) - 1)]
+            blocks.append(min(size, self.num_paths - total))
+            total += blocks[-1]
+        return blocks or [0]
+
     # -- the stage ----------------------------------------------------------------------
     def run(self, scene: dict, image: dict) -> dict:
         import torch
@@ -241,24 +277,29 @@ class VisualRefinement(Stage):
         from vector.scene import Scene
 
         device = torch.device(self.device)
-        quantised = scene["quantised"]
-        scene = Scene.from_arrays(scene, device=device)
         picture = image["image"]
+        # The error is taken against the quantised input where the colour stage made one.
+        quantised = scene.get("quantised", picture)
+        scene = Scene.from_arrays(scene, device=device)
         target = torch.as_tensor(picture, device=device)
         self._bg = torch.tensor(self.background, device=device)
         self._scale = length_scale(picture)
         self._area = picture.shape[0] * picture.shape[1] / REFERENCE_SIZE ** 2
         self._visual_layer = max((p.layer for p in scene.paths), default=-1) + 1
-        structure_points = [p.points.clone() for p in scene.paths]
+        structure_points = [p.points.clone() for p in scene.paths if p.frozen]
         history = []
-        for round_index in range(self.rounds):
+        blocks = self.blocks(len(scene))
+        for round_index in range(len(blocks) if blocks is not None else self.rounds):
             missing = self.num_paths - len(scene)
-            last = round_index == self.rounds - 1
-            wanted = missing if last else int(self.add_fraction * missing)
+            last = round_index == (len(blocks) if blocks is not None else self.rounds) - 1
+            if blocks is not None:
+                wanted = min(blocks[round_index], missing)
+            else:
+                wanted = missing if last else int(self.add_fraction * missing)
             added = self.add_paths(scene, wanted, picture, quantised) if wanted > 0 else 0
             losses = self.optimise(scene, target, self.iterations, f"visual round {round_index}")
             removed = merged = 0
-            if not last:
+            if not last and self.cleanup:
                 removed = self.remove_invisible(scene)
                 merged = self.merge_similar(scene)
                 losses += self.optimise(scene, target, self.cleanup_iterations, f"clean-up {round_index}")

@@ -13,6 +13,10 @@ from PIL import Image
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+import run  # noqa: E402  (registers the config resolvers)
+
+run.register_resolvers()
+
 
 def blocks_image(size: int = 48, seed: int = 0) -> np.ndarray:
     """An RGB uint8 test image: a few flat rectangles and a disc with a little noise."""
@@ -69,7 +73,5 @@ def compose_config(*overrides: str):
 
 def run_pipeline(run_dir: Path, cache: Path, *overrides: str) -> dict:
     """Run the whole method in-process; return the metrics, lineage in ``run_dir``."""
-    import run
-
     cfg = compose_config(f"cache_dir={cache}", *overrides)
     return run.execute(cfg, run_dir)

@@ -101,7 +101,8 @@ def test_end_to_end_run_folder_follows_the_contract(tmp_path, image_file):
     assert 0 <= metrics["mse"] < 0.1 and metrics["psnr"] > 10 and -1 <= metrics["ssim"] <= 1
     assert metrics["psnr"] == pytest.approx(10 * math.log10(1 / metrics["mse"]), abs=0.01)
     assert metrics["num_layers"] == len({g.get("data-layer") for g in groups})
-    stages = ["load", "simplify", "segment", "layer_masks", "init_paths", "structure", "color", "visual", "export"]
+    stages = ["load", "simplify", "segment", "layer_masks", "init_paths", "structure", "color", "visual", "export",
+              "reference_segment", "evaluate"]
     assert set(stages) | {"total", "this_run"} <= set(metrics["seconds"])
     lineage = json.loads((out / "lineage.json").read_text())
     assert list(lineage) == stages

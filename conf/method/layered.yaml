@@ -10,3 +10,5 @@ stages:
   color: {config: color, inputs: {scene: structure, image: load}}
   visual: {config: visual, inputs: {scene: color, image: load}}
   export: {config: export, inputs: {scene: visual, image: load}}
+  reference_segment: {config: evaluation.segmenter, inputs: {image: load}, report: false}
+  evaluate: {config: evaluation.metrics, inputs: {export: export, image: load, segmentation: reference_segment}}

@@ -1,0 +1,19 @@
+# DiffVG: N random paths optimised together on the MSE (no layers, no clean-up).
+name: diffvg
+optimize:
+  _target_: stages.visual.VisualRefinement
+  num_paths: ${num_paths}
+  rounds: 1
+  iterations: ${baselines.iterations}
+  cleanup: false
+  lr_points: ${visual.lr_points}
+  lr_colours: ${visual.lr_colours}
+  background: ${canvas.background}
+  device: ${device}
+stages:
+  load: {config: load}
+  init_paths: {config: baselines.random_paths, inputs: {image: load}}
+  visual: {config: method.optimize, inputs: {scene: init_paths, image: load}}
+  export: {config: export, inputs: {scene: visual, image: load}}
+  reference_segment: {config: evaluation.segmenter, inputs: {image: load}, report: false}
+  evaluate: {config: evaluation.metrics, inputs: {export: export, image: load, segmentation: reference_segment}}
