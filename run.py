@@ -25,6 +25,8 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".tif", ".tiff")
 def _images_in(folder) -> str:
     """The image files of ``folder``, comma-separated, as a sweep over ``input``."""
     path = Path(str(folder)).expanduser()
+    if not path.is_absolute() and not path.is_dir():
+        path = REPO / path  # the bundled data/ from anywhere
     files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) if path.is_dir() else []
     if not files:
         # A sweep over nothing would silently run nothing.

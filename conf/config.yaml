@@ -13,6 +13,7 @@ canvas:
   background: [1.0, 1.0, 1.0]   # RGB in [0, 1] under transparent pixels
 seed: 0
 device: cpu
+dataset: data          # folder of images for the experiments (conf/experiment/), relative to the working directory
 cache_dir: ${oc.env:LAYERVEC_CACHE_DIR,null}   # null = <repo>/cache
 cache:
   lock: flock          # flock (local disk) | lockfile (O_EXCL lock files, for NFS-like shares)

@@ -1,0 +1,11 @@
+# @package _global_
+# Ablation: with and without the simplified sequence (simplifier=none keeps only L0).
+hydra:
+  mode: MULTIRUN
+  sweep:
+    dir: multirun/ablate_sequence/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  sweeper:
+    params:
+      simplifier: l0,none
+      input: ${images:${dataset}}

@@ -1,0 +1,116 @@
+"""Evaluation metrics, baselines as methods, experiments and the report."""
+from __future__ import annotations
+
+import csv
+import re
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
+from PIL import Image
+
+from conftest import FAST, REPO, blocks_image, compose_config, run_cli
+from stages.evaluate import vector_compactness
+from stages.export import image_metrics
+
+METHODS = sorted(p.stem for p in (REPO / "conf" / "method").glob("*.yaml"))
+EXPERIMENTS = sorted(p.stem for p in (REPO / "conf" / "experiment").glob("*.yaml"))
+
+
+def test_image_metrics_known_answers():
+    rng = np.random.default_rng(0)
+    image = rng.random((32, 32, 3)) * 0.8
+    same = image_metrics(image, image)
+    assert same["mse"] == 0 and same["psnr"] == 99.0 and same["ssim"] == pytest.approx(1.0)
+    shifted = image_metrics(image + 0.1, image)
+    assert shifted["mse"] == pytest.approx(0.01, abs=1e-6)
+    assert shifted["psnr"] == pytest.approx(20.0, abs=1e-3)
+    assert shifted["ssim"] < 1.0
+
+
+def _box(y0, x0, y1, x1, size=20):
+    mask = np.zeros((size, size), bool)
+    mask[y0:y1, x0:x1] = True
+    return mask
+
+
+def test_vec_counts_paths_inside_over_paths_interacting():
+    mask = _box(0, 0, 10, 20)
+    inside = _box(2, 2, 6, 6)
+    half_out = _box(6, 2, 14, 6)       # half of it below the mask
+    elsewhere = _box(14, 10, 18, 14)   # does not touch
+    assert vector_compactness(np.stack([inside]), mask[None]) == [1.0]
+    assert vector_compactness(np.stack([half_out]), mask[None]) == [0.0]
+    assert vector_compactness(np.stack([inside, half_out, elsewhere]), mask[None]) == [0.5]
+    assert np.isnan(vector_compactness(np.stack([elsewhere]), mask[None])[0])
+    # A path with only a sliver in the mask does not interact with it above a touch share.
+    sliver = _box(9, 10, 19, 14)  # 1 of its 10 rows inside
+    assert vector_compactness(np.stack([inside, sliver]), mask[None], touch=0.2) == [1.0]
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_composes_and_instantiates(method, image_file):
+    cfg = compose_config(f"method={method}", f"input={image_file}", "canvas.size=32")
+    names = list(cfg.method.stages)
+    assert names[0] == "load" and names[-1] == "evaluate" and "export" in names
+    for name, spec in cfg.method.stages.items():
+        node = OmegaConf.select(cfg, spec.config)
+        assert node is not None and "_target_" in node, (method, name)
+        if method == "vtracer" and name == "visual":
+            pytest.importorskip("vtracer")
+        assert callable(instantiate(node, _convert_="all").run)
+
+
+@pytest.mark.parametrize("experiment", EXPERIMENTS)
+def test_every_experiment_composes(experiment, tmp_path):
+    Image.fromarray(blocks_image(16)).save(tmp_path / "a.png")
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        cfg = compose(config_name="config", overrides=[f"+experiment={experiment}", f"dataset={tmp_path}"],
+                      return_hydra_config=True)
+    assert str(cfg.hydra.mode) in ("MULTIRUN", "RunMode.MULTIRUN")
+    params = cfg.hydra.sweeper.params
+    assert params["input"] == str(tmp_path / "a.png")
+    assert len(params) >= 2
+
+
+def test_live_steps_share_the_budget():
+    import run
+
+    assert run._live_steps(750, 128, [8, 8, 16, 32, 64, 128]) == 150  # 5 blocks
+    assert run._live_steps(750, 256, [8, 8, 16, 32, 64, 128]) == 125  # 6 blocks
+    assert run._live_steps(750, 512, [8, 8, 16, 32, 64, 128]) == 93   # 8 blocks, the last size repeats
+
+
+def test_experiment_end_to_end_and_report(tmp_path):
+    import report
+
+    data = tmp_path / "images"
+    data.mkdir()
+    Image.fromarray(blocks_image(32, seed=1)).save(data / "one.png")
+    Image.fromarray(blocks_image(32, seed=2)[::-1]).save(data / "two.png")
+    sweep = tmp_path / "sweep"
+    result = run_cli("+experiment=compare_methods", f"dataset={data}", "method=layered,diffvg", "num_paths=8", *FAST,
+                     "baselines.iterations=4", f"hydra.sweep.dir={sweep}", cache=tmp_path / "cache")
+    assert result.returncode == 0, result.stderr
+    rows = report.build(sweep, sweep / "report")
+    assert len(rows) == 4 and {r["method"] for r in rows} == {"layered", "diffvg"}
+    assert {r["image"] for r in rows} == {"one", "two"}
+    with open(sweep / "report" / "results.csv") as handle:
+        table = list(csv.DictReader(handle))
+    assert len(table) == 4 and set(report.COLUMNS) <= set(table[0])
+    for row in table:
+        assert 0 <= float(row["mse"]) < 1 and int(row["paths"]) <= 8
+    page = (sweep / "report" / "index.html").read_text()
+    sources = re.findall(r'src="([^"]+)"', page)
+    assert sources and all((sweep / "report" / s).exists() for s in sources)
+    assert "<svg" in (sweep / "report" / "mse_by_paths.svg").read_text()
+    assert "layered" in (sweep / "report" / "summary.md").read_text()
+
+
+def test_report_of_an_empty_folder_says_so(tmp_path):
+    import report
+
+    with pytest.raises(report.ReportError, match="no finished run"):
+        report.build(tmp_path, tmp_path / "out")
