@@ -31,8 +31,50 @@ def image_metrics(result: np.ndarray, target: np.ndarray) -> dict[str, float]:
     return {"mse": round(mse, 6), "psnr": round(psnr, 3) if math.isfinite(psnr) else 99.0, "ssim": round(ssim, 4)}
 
 
+def layers_page(paths_upto: list[int]) -> str:
+    """A self-contained page (no network; only the PNGs beside it) with the input, the final
+    render and a slider that adds the layers one by one, with the path count at each step."""
+    frames = [f"layers/upto_{j}.png" for j in range(len(paths_upto))]
+    last = len(frames) - 1
+    return f"""<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>layers</title>
+<style>
+body {{ font-family: sans-serif; margin: 1em; }}
+figure {{ display: inline-block; margin: 0 1em 1em 0; text-align: center; }}
+img {{ width: 320px; image-rendering: pixelated; border: 1px solid #ccc; }}
+input[type=range] {{ width: 320px; }}
+</style>
+</head>
+<body>
+<h1>Layers</h1>
+<figure><img src="input.png" alt="input"><figcaption>input</figcaption></figure>
+<figure><img src="final.png" alt="final render"><figcaption>final: {paths_upto[-1] if paths_upto else 0} paths</figcaption></figure>
+<figure><img id="frame" src="{frames[-1] if frames else 'final.png'}" alt="accumulated layers">
+<figcaption><input id="slider" type="range" min="0" max="{max(last, 0)}" step="1" value="{max(last, 0)}" aria-label="layers"><br>
+<span id="caption"></span></figcaption></figure>
+<script>
+const frames = {frames!r};
+const counts = {list(paths_upto)!r};
+const slider = document.getElementById("slider");
+function show() {{
+  const j = Number(slider.value);
+  document.getElementById("frame").src = frames[j];
+  document.getElementById("caption").textContent =
+    "layers 0-" + j + " of " + (frames.length - 1) + ": " + counts[j] + " paths";
+}}
+slider.addEventListener("input", show);
+show();
+</script>
+</body>
+</html>
+"""
+
+
 class ExportSvg(Stage):
-    VERSION = 1
+    VERSION = 2
     LIBRARIES = ("torch", "scikit-image")
 
     def __init__(self, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero"):
@@ -52,7 +94,9 @@ class ExportSvg(Stage):
             final = render_scene(back, self.background, self.fill_rule).numpy()
             upto = np.stack([r.numpy() for r in render_layers(back, self.background, self.fill_rule)])
         roles = [p.role for p in back.paths]
+        counts = [sum(p.layer <= layer for p in back.paths) for layer in back.layers()]
         return {
+            "paths_upto": counts,
             "final.svg": written,
             "final": final.astype(np.float32),
             "upto": upto.astype(np.float32),
@@ -67,4 +111,5 @@ class ExportSvg(Stage):
         save_png(artifact["final"], run_dir / "final.png")
         for index, render in enumerate(artifact["upto"]):
             save_png(render, run_dir / "layers" / f"upto_{index}.png")
+        (run_dir / "layers.html").write_text(layers_page(artifact["paths_upto"]), encoding="utf-8")
         return {key: artifact[key] for key in ("mse", "psnr", "ssim", "num_paths", "num_layers", "num_structure_paths")}

@@ -1,0 +1,187 @@
+"""Editing with the layers: selection, recolouring, levels of detail, the layers page."""
+from __future__ import annotations
+
+import html.parser
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import FAST, REPO, run_pipeline
+from shapes import disc, square
+from vector.edit import (coverage_masks, first_layers, first_paths, oklch_to_srgb, path_at, recolour, select_object,
+                         srgb_to_oklch)
+from vector.raster import render_layers, render_scene
+from vector.scene import Scene
+from vector.svg import from_svg, to_svg
+
+
+def object_scene() -> Scene:
+    """Background; a red square (object A) with two details inside; a blue disc (B) with one;
+    a detail that straddles both (belongs to neither)."""
+    scene = Scene(64, 64)
+    scene.append(square(-1, -1, 66), (0.95, 0.95, 0.9, 1), layer=0)
+    scene.append(square(4, 4, 26), (0.8, 0.2, 0.2, 1), layer=1)                 # 1: A
+    scene.append(disc(46, 44, 14), (0.2, 0.3, 0.8, 1), layer=1)                 # 2: B
+    scene.append(square(8, 8, 6), (0.9, 0.6, 0.5, 1), layer=2, role="visual")   # 3: in A
+    scene.append(disc(20, 20, 4), (0.5, 0.1, 0.1, 1), layer=2, role="visual")   # 4: in A
+    scene.append(disc(46, 44, 5), (0.6, 0.7, 0.95, 1), layer=2, role="visual")  # 5: in B
+    scene.append(square(24, 24, 14), (0.3, 0.8, 0.3, 1), layer=2, role="visual")  # 6: straddles
+    return scene
+
+
+def test_select_returns_exactly_the_object():
+    scene = object_scene()
+    masks = coverage_masks(scene)
+    anchor = path_at(scene, 6.5, 25.5, masks)
+    assert anchor == 1
+    assert select_object(scene, anchor, masks=masks) == [1, 3, 4]
+    assert select_object(scene, path_at(scene, 50.5, 50.5, masks), masks=masks) == [2, 5]
+    assert path_at(scene, 1.5, 62.5, masks) == 0  # only the background there
+    with pytest.raises(ValueError, match="outside"):
+        path_at(scene, 70, 5, masks)
+
+
+def test_oklch_round_trip():
+    colours = np.random.default_rng(0).uniform(0.05, 0.95, (50, 3))
+    np.testing.assert_allclose(oklch_to_srgb(srgb_to_oklch(colours)), colours, atol=1e-6)
+
+
+def test_recolour_shifts_the_hue_of_the_selection_only():
+    scene = object_scene()
+    before = [p.fill.clone() for p in scene.paths]
+    recolour(scene, [1, 3, 4], hue=40)
+    for index, (old, path) in enumerate(zip(before, scene.paths)):
+        if index in (1, 3, 4):
+            a, b = srgb_to_oklch(old[:3].numpy()), srgb_to_oklch(path.fill[:3].numpy())
+            assert (b[2] - a[2]) % 360 == pytest.approx(40, abs=0.5)
+            assert b[0] == pytest.approx(a[0], abs=2e-3)  # lightness kept
+            assert path.fill[3] == old[3]
+        else:
+            assert torch.equal(path.fill, old)
+
+
+def test_level_of_detail_renders_like_the_accumulated_layers():
+    scene = object_scene()
+    layers = render_layers(scene)
+    for count in (1, 2, 3):
+        cut, _, _ = from_svg(to_svg(first_layers(scene, count)))
+        assert torch.allclose(render_scene(cut), layers[count - 1], atol=2.5 / 255)
+    assert [p.id for p in first_paths(scene, 3).paths] == [0, 1, 2]
+
+
+def edit(*args):
+    return subprocess.run([sys.executable, str(REPO / "edit.py"), *map(str, args)], capture_output=True, text=True)
+
+
+def test_cli_recolor_and_lod_keep_groups_and_ids(tmp_path):
+    scene = object_scene()
+    source = tmp_path / "scene.svg"
+    source.write_text(to_svg(scene))
+    chosen = edit("select", source, "--at", "6.5,25.5")
+    assert chosen.returncode == 0 and chosen.stdout.split() == ["1", "3", "4"]
+    out = tmp_path / "recoloured.svg"
+    result = edit("recolor", source, "--at", "6.5,25.5", "--hue", "40", "-o", out)
+    assert result.returncode == 0, result.stderr
+    edited, _, _ = from_svg(out.read_text())
+    assert [p.id for p in edited.paths] == [p.id for p in scene.paths]
+    assert [p.layer for p in edited.paths] == [p.layer for p in scene.paths]
+    assert 'inkscape:groupmode="layer"' in out.read_text()
+    changed = [p.id for p, q in zip(edited.paths, scene.paths) if (p.fill - q.fill).abs().max() > 2 / 255]
+    assert changed == [1, 3, 4]
+    lod = tmp_path / "lod.svg"
+    assert edit("lod", source, "--layers", "2", "-o", lod).returncode == 0
+    assert len(from_svg(lod.read_text())[0]) == 3
+
+
+@pytest.mark.parametrize("arguments, needle", [
+    (["select", "{text}", "--at", "5,5"], "cannot be read"),
+    (["select", "{svg}", "--at", "500,5"], "outside"),
+    (["select", "{empty_spot}", "--at", "60,60"], "no path covers"),
+    (["recolor", "{svg}", "--at", "5,5", "--hue", "abc", "-o", "{out}"], "invalid float"),
+    (["recolor", "{svg}", "--at", "5,5", "--hue", "nan", "-o", "{out}"], "finite"),
+    (["select", "{svg}", "--at", "five"], "X,Y"),
+    (["select", "{missing}", "--at", "5,5"], "does not exist"),
+])
+def test_cli_bad_input_exits_2_with_one_line(arguments, needle, tmp_path):
+    (tmp_path / "scene.svg").write_text(to_svg(object_scene()))
+    small = Scene(64, 64)
+    small.append(square(2, 2, 10), (0, 0, 0, 1))
+    (tmp_path / "small.svg").write_text(to_svg(small, background=None))
+    (tmp_path / "notes.svg").write_text("just some text")
+    names = {"text": tmp_path / "notes.svg", "svg": tmp_path / "scene.svg", "empty_spot": tmp_path / "small.svg",
+             "out": tmp_path / "o.svg", "missing": tmp_path / "nope.svg"}
+    result = edit(*[a.format(**names) for a in arguments])
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], result.stderr
+
+
+class _Checker(html.parser.HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.sources, self.stack, self.tags = [], [], set()
+
+    def handle_starttag(self, tag, attrs):
+        self.tags.add(tag)
+        attrs = dict(attrs)
+        for key in ("src", "href"):
+            if key in attrs:
+                self.sources.append(attrs[key])
+        if tag not in ("meta", "img", "input", "br", "link"):
+            self.stack.append(tag)
+
+    def handle_endtag(self, tag):
+        assert self.stack and self.stack[-1] == tag, f"</{tag}> closes <{self.stack[-1] if self.stack else None}>"
+        self.stack.pop()
+
+
+@pytest.fixture(scope="module")
+def run_folder(tmp_path_factory):
+    from PIL import Image
+
+    from conftest import blocks_image
+
+    root = tmp_path_factory.mktemp("layers")
+    Image.fromarray(blocks_image(48)).save(root / "in.png")
+    run_pipeline(root / "run", root / "cache", f"input={root / 'in.png'}", *FAST, "canvas.size=48", "num_paths=16")
+    return root / "run"
+
+
+def test_layers_page_is_valid_and_references_only_files_beside_it(run_folder):
+    page = (run_folder / "layers.html").read_text()
+    checker = _Checker()
+    checker.feed(page)
+    assert not checker.stack and {"html", "head", "body", "script", "input", "img"} <= checker.tags
+    assert "http" not in page.replace('lang="en"', "")
+    frames = eval(page.split("const frames = ")[1].split(";")[0])  # a JS array literal of strings
+    for source in checker.sources + frames:
+        assert not source.startswith(("/", "http")) and (run_folder / source).is_file()
+
+
+def test_layers_page_slider_in_a_headless_browser(run_folder):
+    playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+    browser_path = shutil.which("chromium") or shutil.which("chromium-browser")
+    if browser_path is None:
+        pytest.skip("no chromium on this machine")
+    import json
+
+    counts = json.loads((run_folder / "metrics.json").read_text())
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=browser_path, args=["--no-sandbox"])
+        page = browser.new_page()
+        page.goto((run_folder / "layers.html").as_uri())
+        slider = page.locator("#slider")
+        last = int(slider.get_attribute("max"))
+        assert last + 1 == counts["num_layers"]
+        assert page.locator("#frame").get_attribute("src") == f"layers/upto_{last}.png"
+        slider.fill("0")
+        assert page.locator("#frame").get_attribute("src") == "layers/upto_0.png"
+        assert page.locator("#caption").inner_text().startswith("layers 0-0")
+        assert page.evaluate("document.getElementById('frame').complete && document.getElementById('frame').naturalWidth") == 48
+        slider.fill(str(last))
+        assert f"{counts['num_paths']} paths" in page.locator("#caption").inner_text()
+        browser.close()

@@ -1,0 +1,125 @@
+"""Edits over layered scenes: select an object, recolour it, cut levels of detail.
+
+An *object* is a structure path and every path in front of it that lies at least
+``inside`` (85 %, the VeC containment rule) of its own area inside it. Colours are
+shifted in Oklab's polar form (OKLCh: lightness, chroma, hue), where a hue rotation keeps
+each colour's perceived lightness, so texture and shading survive a recolour.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from vector.raster import scene_coverage
+from vector.scene import Scene
+
+INSIDE = 0.85
+
+
+def coverage_masks(scene: Scene, fill_rule: str = "nonzero") -> np.ndarray:
+    """Every path's coverage >= 0.5, boolean (P, H, W)."""
+    with torch.no_grad():
+        return scene_coverage(scene, fill_rule).masks().numpy() >= 0.5
+
+
+def path_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None, role: str | None = "structure") -> int:
+    """Index of the front-most path (of ``role``, None = any) covering pixel (x, y); -1 if none."""
+    column, row = int(np.floor(x)), int(np.floor(y))
+    if not (0 <= column < scene.width and 0 <= row < scene.height):
+        raise ValueError(f"point ({x:g}, {y:g}) is outside the {scene.width}x{scene.height} canvas")
+    masks = coverage_masks(scene) if masks is None else masks
+    for index in range(len(scene) - 1, -1, -1):
+        if masks[index, row, column] and (role is None or scene.paths[index].role == role):
+            return index
+    return -1
+
+
+def select_object(scene: Scene, anchor: int, inside: float = INSIDE, masks: np.ndarray | None = None) -> list[int]:
+    """Indices of the object anchored at path ``anchor``: it and every path in front of it
+    lying at least ``inside`` of its area within the anchor's coverage."""
+    masks = coverage_masks(scene) if masks is None else masks
+    region = masks[anchor]
+    chosen = [anchor]
+    for index in range(anchor + 1, len(scene)):
+        area = masks[index].sum()
+        if area and (masks[index] & region).sum() >= inside * area:
+            chosen.append(index)
+    return chosen
+
+
+# -- colour: sRGB <-> Oklab (Björn Ottosson's published matrices) ----------------------
+_M1 = np.array([[0.4122214708, 0.5363325363, 0.0514459929],
+                [0.2119034982, 0.6806995451, 0.1073969566],
+                [0.0883024619, 0.2817188376, 0.6299787005]])
+_M2 = np.array([[0.2104542553, 0.7936177850, -0.0040720468],
+                [1.9779984951, -2.4285922050, 0.4505937099],
+                [0.0259040371, 0.7827717662, -0.8086757660]])
+
+
+def _to_linear(c):
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def _to_srgb(c):
+    c = np.clip(c, 0.0, 1.0)
+    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
+
+
+def srgb_to_oklch(rgb) -> np.ndarray:
+    """(..., 3) sRGB in [0, 1] -> (..., 3) OKLCh (L in [0, 1], chroma, hue in degrees)."""
+    lms = np.cbrt(_to_linear(np.asarray(rgb, np.float64)) @ _M1.T)
+    lab = lms @ _M2.T
+    chroma = np.hypot(lab[..., 1], lab[..., 2])
+    hue = np.degrees(np.arctan2(lab[..., 2], lab[..., 1])) % 360
+    return np.stack([lab[..., 0], chroma, hue], axis=-1)
+
+
+def _oklch_to_linear(lch) -> np.ndarray:
+    lch = np.asarray(lch, np.float64)
+    a = lch[..., 1] * np.cos(np.radians(lch[..., 2]))
+    b = lch[..., 1] * np.sin(np.radians(lch[..., 2]))
+    lms = np.stack([lch[..., 0], a, b], axis=-1) @ np.linalg.inv(_M2).T
+    return (lms ** 3) @ np.linalg.inv(_M1).T
+
+
+def oklch_to_srgb(lch) -> np.ndarray:
+    """OKLCh -> sRGB in [0, 1]; a colour outside the sRGB gamut keeps its lightness and hue
+    and loses chroma until it fits (clipping the channels instead would shift the hue)."""
+    lch = np.array(lch, np.float64)
+    linear = _oklch_to_linear(lch)
+    outside = np.any((linear < -1e-7) | (linear > 1 + 1e-7), axis=-1)
+    if np.any(outside):
+        low, high = np.zeros(outside.shape), np.ones(outside.shape)
+        for _ in range(40):  # bisection on the chroma factor
+            middle = (low + high) / 2
+            trial = lch.copy()
+            trial[..., 1] = lch[..., 1] * middle
+            fits = np.all((_oklch_to_linear(trial) >= -1e-7) & (_oklch_to_linear(trial) <= 1 + 1e-7), axis=-1)
+            low, high = np.where(fits, middle, low), np.where(fits, high, middle)
+        reduced = lch.copy()
+        reduced[..., 1] = lch[..., 1] * np.where(outside, low, 1.0)
+        linear = _oklch_to_linear(reduced)
+    return _to_srgb(linear)
+
+
+def recolour(scene: Scene, indices: list[int], hue: float = 0.0, saturation: float = 1.0,
+             lightness: float = 0.0) -> None:
+    """Rotate the hue of the chosen paths by ``hue`` degrees, scale their chroma by
+    ``saturation`` and add ``lightness`` (OKLab L, [-1, 1]) to all of them alike, so their
+    lightness relative to one another is kept. Alpha is unchanged."""
+    for index in indices:
+        path = scene.paths[index]
+        lch = srgb_to_oklch(path.fill[:3].numpy())
+        lch = np.array([np.clip(lch[0] + lightness, 0, 1), lch[1] * saturation, (lch[2] + hue) % 360])
+        path.fill = torch.tensor([*oklch_to_srgb(lch), float(path.fill[3])], dtype=torch.float32)
+
+
+def first_layers(scene: Scene, count: int) -> Scene:
+    """The scene cut to its first ``count`` layers (back to front)."""
+    keep = set(scene.layers()[: max(0, count)])
+    return scene.select(lambda path: path.layer in keep)
+
+
+def first_paths(scene: Scene, count: int) -> Scene:
+    """The scene cut to its first ``count`` paths in back-to-front order."""
+    return Scene(scene.width, scene.height, scene.paths[: max(0, count)])
