@@ -14,8 +14,8 @@ The optimisation itself is ``stages.visual.VisualRefinement`` with other setting
 """
 from __future__ import annotations
 
+import importlib.util
 import io
-from pathlib import Path
 
 import numpy as np
 
@@ -83,10 +83,8 @@ class VTracer(Stage):
     LIBRARIES = ("vtracer",)
 
     def __init__(self, **settings):
-        try:
-            import vtracer  # noqa: F401
-        except ImportError:
-            raise UserError("method=vtracer needs vtracer: pip install 'layervec[baselines]'") from None
+        if importlib.util.find_spec("vtracer") is None:
+            raise UserError("method=vtracer needs vtracer: pip install 'layervec[baselines]'")
         self.settings = settings
 
     def run(self, image: dict) -> dict:

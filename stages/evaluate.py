@@ -12,6 +12,7 @@
 """
 from __future__ import annotations
 
+import importlib.util
 import os
 from pathlib import Path
 
@@ -45,9 +46,7 @@ def vector_compactness(path_masks: np.ndarray, masks: np.ndarray, inside: float 
 
 def lpips_unavailable() -> str | None:
     """Why LPIPS cannot be computed here, or None when it can."""
-    try:
-        import lpips  # noqa: F401
-    except ImportError:
+    if importlib.util.find_spec("lpips") is None:
         return "the lpips package is not installed (pip install lpips)"
     hub = Path(os.environ.get("TORCH_HOME", "~/.cache/torch")).expanduser() / "hub" / "checkpoints"
     if not list(hub.glob("vgg16-*.pth")):
@@ -68,11 +67,10 @@ def lpips_distance(result: np.ndarray, target: np.ndarray) -> float:
 def clip_unavailable(model: str, caption: str | None) -> str | None:
     if not caption:
         return "no caption given (evaluation.metrics.caption)"
-    try:
-        from huggingface_hub import snapshot_download
-        import transformers  # noqa: F401
-    except ImportError:
+    if importlib.util.find_spec("transformers") is None or importlib.util.find_spec("huggingface_hub") is None:
         return "transformers is not installed (pip install 'layervec[sds]')"
+    from huggingface_hub import snapshot_download
+
     try:
         snapshot_download(model, local_files_only=True)
     except Exception:  # noqa: BLE001 - any failure means: not in the local cache

@@ -8,6 +8,7 @@ The model is loaded once per run and kept by the stage.
 """
 from __future__ import annotations
 
+import importlib
 import logging
 from pathlib import Path
 from typing import Any
@@ -40,7 +41,7 @@ class SamSegmenter(Segmenter):
         if model_type not in CHECKPOINTS:
             raise UserError(f"segmenter.model_type must be one of {', '.join(CHECKPOINTS)}, got {model_type!r}")
         try:
-            import segment_anything  # noqa: F401
+            importlib.import_module("segment_anything")
         except ImportError as error:
             raise UserError(f"segmenter=sam needs segment-anything ({error.name or 'an import'} is missing): "
                             f"pip install 'layervec[sam]'; {CLASSICAL}") from None
