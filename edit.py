@@ -54,9 +54,10 @@ def _load(path: Path):
 
 
 def _object(scene, args, rule):
-    from vector.edit import coverage_masks, path_at, select_object
+    from vector.edit import path_at, select_object
+    from vector.raster import scene_masks
 
-    masks = coverage_masks(scene, rule)
+    masks = scene_masks(scene, rule)
     if args.id is not None:
         index = next((k for k, p in enumerate(scene.paths) if p.id == args.id), None)
         if index is None:

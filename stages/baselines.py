@@ -58,7 +58,6 @@ class ReducePaths(Stage):
     def run(self, scene: dict) -> dict:
         import torch
 
-        from stages.visual import render_without
         from vector.raster import composite, scene_coverage
         from vector.scene import Scene
 
@@ -69,7 +68,8 @@ class ReducePaths(Stage):
                 fills = torch.stack([p.fill for p in scene.paths])
                 bg = torch.tensor(self.background)
                 full = composite(cov, fills, bg)
-                contribution = [float((render_without(cov, fills, bg, {k}) - full).abs().sum()) for k in range(len(scene))]
+                contribution = [float((composite(cov.only([j != k for j in range(len(scene))]), fills, bg) - full).abs().sum())
+                                for k in range(len(scene))]
             keep = set(np.argsort(contribution)[::-1][: self.num_paths].tolist())
             scene.paths = [p for k, p in enumerate(scene.paths) if k in keep]
         return scene.to_arrays()

@@ -90,11 +90,9 @@ class DominantColour(ColourFit):
     def fit(self, scene, image, quantised, labels, palette):
         import torch
 
-        from vector.raster import coverage
+        from vector.raster import scene_masks
 
-        with torch.no_grad():
-            cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
-            drawn = cov.masks().numpy() >= 0.5
+        drawn = scene_masks(scene)
         covered_in_front = np.zeros(drawn.shape[1:], bool)
         for k in range(len(scene) - 1, -1, -1):
             visible = drawn[k] & ~covered_in_front

@@ -107,17 +107,14 @@ class Evaluate(Stage):
         self.seed, self.caption, self.clip_model, self.fill_rule = int(seed), caption, clip_model, fill_rule
 
     def run(self, export: dict, image: dict, segmentation: dict) -> dict:
-        import torch
-
         from stages.export import image_metrics
-        from vector.raster import scene_coverage
+        from vector.raster import scene_masks
         from vector.svg import from_svg
 
         target, result = image["image"], export["final"]
         scene, _, rule = from_svg(export["final.svg"])
         figures: dict = dict(image_metrics(result, target))
-        with torch.no_grad():
-            drawn = scene_coverage(scene, rule).masks().numpy() >= 0.5 if len(scene) else np.zeros((0,) + target.shape[:2], bool)
+        drawn = scene_masks(scene, rule)
         masks = load_masks(segmentation)
         eligible = [k for k, m in enumerate(masks) if m.sum() >= self.vec_min_share * m.size]
         chosen = sorted(np.random.default_rng(self.seed).choice(eligible, min(self.vec_masks, len(eligible)), replace=False).tolist()) \

@@ -29,29 +29,16 @@ from stages.segment import load_masks
 
 # torch and the vector core are imported where they are used: a fully cached run never needs them.
 if TYPE_CHECKING:
-    from vector.raster import Coverage
     from vector.scene import Scene
 
 log = logging.getLogger(__name__)
 
 
-def subset(cov: Coverage, keep: list[bool]) -> Coverage:
-    """The same coverage with the paths not in ``keep`` left out of compositing."""
-    from vector.raster import Coverage
-
-    boxes = [box if flag else (0, 0, 0, 0) for box, flag in zip(cov.boxes, keep)]
-    return Coverage(cov.values, boxes, cov.offsets, cov.width, cov.height)
-
-
 def path_ious(scene: Scene, masks: np.ndarray) -> np.ndarray:
     """IoU of each path's coverage (>= 0.5) with the mask at the same position of ``masks``."""
-    import torch
+    from vector.raster import scene_masks
 
-    from vector.raster import coverage
-
-    with torch.no_grad():
-        cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
-        drawn = cov.masks().numpy() >= 0.5
+    drawn = scene_masks(scene)
     inter = np.logical_and(drawn, masks).sum((1, 2))
     union = np.logical_or(drawn, masks).sum((1, 2))
     return inter / np.maximum(union, 1)
@@ -111,7 +98,7 @@ class StructureOptimizer(Stage):
             cov = coverage(points, width, height)
             loss = torch.zeros((), device=device)
             for layer in layer_ids:
-                part = subset(cov, keep[layer])
+                part = cov.only(keep[layer])
                 loss = loss + ((composite(part, opaque_random, black) - mask_images[layer]) ** 2).mean()
                 if overlap_weight > 0:
                     shade = composite(part, shadow, white)[..., 0]

@@ -41,7 +41,6 @@ from stages.init_paths import trace_path
 if TYPE_CHECKING:
     import torch
 
-    from vector.raster import Coverage
     from vector.scene import Scene
 
 log = logging.getLogger(__name__)
@@ -72,25 +71,6 @@ def error_regions(error: np.ndarray, bins: int, count: int, min_area: float) -> 
         regions += [(c, labels == c[2]) for c in chosen if c[1] == value]
     regions.sort(key=lambda item: (-item[0][0], item[0][1], item[0][2]))
     return [mask for _, mask in regions]
-
-
-def drawn_masks(scene: Scene) -> np.ndarray:
-    """Each path's coverage >= 0.5 as booleans (P, H, W)."""
-    import torch
-
-    from vector.raster import coverage
-
-    with torch.no_grad():
-        cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
-        return cov.masks().numpy() >= 0.5 if len(scene) else np.zeros((0, scene.height, scene.width), bool)
-
-
-def render_without(cov: Coverage, fills: torch.Tensor, background: torch.Tensor, skip: set[int]) -> torch.Tensor:
-    """The composite of ``cov`` with the paths in ``skip`` left out."""
-    from vector.raster import Coverage, composite
-
-    boxes = [(0, 0, 0, 0) if k in skip else box for k, box in enumerate(cov.boxes)]
-    return composite(Coverage(cov.values, boxes, cov.offsets, cov.width, cov.height), fills, background)
 
 
 class VisualRefinement(Stage):
@@ -138,11 +118,13 @@ class VisualRefinement(Stage):
 
     def add_paths(self, scene: Scene, count: int, image: np.ndarray, quantised: np.ndarray) -> int:
         """Add up to ``count`` paths at the largest error regions; return how many were added."""
+        from vector.raster import scene_masks
+
         error = ((self._render(scene).cpu().numpy() - quantised) ** 2).sum(-1)
         error[error < self.error_threshold] = 0.0
         regions = error_regions(error, self.bins, count, self.min_region_area * self._area)
         structure = [k for k, p in enumerate(scene.paths) if p.frozen]
-        structure_masks = drawn_masks(scene.select(lambda p: p.frozen))
+        structure_masks = scene_masks(scene.select(lambda p: p.frozen))
         structure_areas = structure_masks.reshape(len(structure_masks), scene.width * scene.height).sum(1)
         for region in regions:
             points = self.new_path(region)
@@ -219,7 +201,8 @@ class VisualRefinement(Stage):
             for k, path in enumerate(scene.paths):
                 if path.frozen:
                     continue
-                without = render_without(cov, fills, self._bg, removed | {k})
+                skip = removed | {k}
+                without = composite(cov.only([j not in skip for j in range(len(scene))]), fills, self._bg)
                 if float((without - current).abs().sum()) <= threshold:
                     removed.add(k)
                     current = without
@@ -230,12 +213,13 @@ class VisualRefinement(Stage):
         """Merge overlapping visual-layer paths of near-equal fill; return how many merges."""
         import torch
 
+        from vector.raster import scene_masks
         from vector.scene import Scene
 
         candidates = [k for k, p in enumerate(scene.paths) if not p.frozen and p.layer == self._visual_layer]
         if len(candidates) < 2:
             return 0
-        masks = drawn_masks(Scene(scene.width, scene.height, [scene.paths[k] for k in candidates]))
+        masks = scene_masks(Scene(scene.width, scene.height, [scene.paths[k] for k in candidates]))
         fills = torch.stack([scene.paths[k].fill for k in candidates]).numpy()
         flat = masks.reshape(len(candidates), -1).astype(np.float32)
         overlap = flat @ flat.T

@@ -12,9 +12,9 @@ import torch
 
 from conftest import FAST, REPO, run_pipeline
 from shapes import disc, square
-from vector.edit import (coverage_masks, first_layers, first_paths, oklch_to_srgb, path_at, recolour, select_object,
+from vector.edit import (first_layers, first_paths, oklch_to_srgb, path_at, recolour, select_object,
                          srgb_to_oklch)
-from vector.raster import render_layers, render_scene
+from vector.raster import render_layers, render_scene, scene_masks
 from vector.scene import Scene
 from vector.svg import from_svg, to_svg
 
@@ -35,7 +35,7 @@ def object_scene() -> Scene:
 
 def test_select_returns_exactly_the_object():
     scene = object_scene()
-    masks = coverage_masks(scene)
+    masks = scene_masks(scene)
     anchor = path_at(scene, 6.5, 25.5, masks)
     assert anchor == 1
     assert select_object(scene, anchor, masks=masks) == [1, 3, 4]

@@ -10,16 +10,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from vector.raster import scene_coverage
+from vector.raster import scene_masks
 from vector.scene import Scene
 
 INSIDE = 0.85
-
-
-def coverage_masks(scene: Scene, fill_rule: str = "nonzero") -> np.ndarray:
-    """Every path's coverage >= 0.5, boolean (P, H, W)."""
-    with torch.no_grad():
-        return scene_coverage(scene, fill_rule).masks().numpy() >= 0.5
 
 
 def path_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None, role: str | None = "structure") -> int:
@@ -27,7 +21,7 @@ def path_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None, r
     column, row = int(np.floor(x)), int(np.floor(y))
     if not (0 <= column < scene.width and 0 <= row < scene.height):
         raise ValueError(f"point ({x:g}, {y:g}) is outside the {scene.width}x{scene.height} canvas")
-    masks = coverage_masks(scene) if masks is None else masks
+    masks = scene_masks(scene) if masks is None else masks
     for index in range(len(scene) - 1, -1, -1):
         if masks[index, row, column] and (role is None or scene.paths[index].role == role):
             return index
@@ -37,7 +31,7 @@ def path_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None, r
 def select_object(scene: Scene, anchor: int, inside: float = INSIDE, masks: np.ndarray | None = None) -> list[int]:
     """Indices of the object anchored at path ``anchor``: it and every path in front of it
     lying at least ``inside`` of its area within the anchor's coverage."""
-    masks = coverage_masks(scene) if masks is None else masks
+    masks = scene_masks(scene) if masks is None else masks
     region = masks[anchor]
     chosen = [anchor]
     for index in range(anchor + 1, len(scene)):

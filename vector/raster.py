@@ -59,6 +59,11 @@ class Coverage:
             full[y0:y1, x0:x1] = self.crop(k)
         return full
 
+    def only(self, keep: Sequence[bool]) -> "Coverage":
+        """The same coverage with the paths not in ``keep`` left out of compositing."""
+        boxes = [box if flag else (0, 0, 0, 0) for box, flag in zip(self.boxes, keep)]
+        return Coverage(self.values, boxes, self.offsets, self.width, self.height)
+
     def masks(self) -> torch.Tensor:
         """All paths' coverage on the canvas, (P, H, W), without gradients."""
         with torch.no_grad():
@@ -330,6 +335,16 @@ def render_layers(scene, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero")
     with torch.no_grad():
         return [render_scene(scene, background, fill_rule, [p for p in scene.paths if p.layer <= layer])
                 for layer in scene.layers()]
+
+
+def scene_masks(scene, fill_rule: str = "nonzero"):
+    """Each path's coverage >= 0.5 as a boolean numpy array (P, H, W)."""
+    import numpy as np
+
+    if not len(scene):
+        return np.zeros((0, scene.height, scene.width), bool)
+    with torch.no_grad():
+        return scene_coverage(scene, fill_rule).masks().numpy() >= 0.5
 
 
 def scene_coverage(scene, fill_rule: str = "nonzero") -> Coverage:
