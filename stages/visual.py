@@ -12,8 +12,9 @@ into the visual layer in front.
 
 With ``schedule`` (a list of block sizes, the last repeated) the rounds add those blocks
 instead, until ``num_paths`` (LIVE's schedule); ``cleanup: false`` skips the clean-up;
-``init_shape: circle`` starts each new path as a circle of the region's area at its
-centroid (LIVE) instead of the region's traced outline.
+``init_shape: circle`` starts each new path as a circle (LIVE) instead of the region's
+traced outline: of radius ``init_radius`` (px at 512; LIVE's release starts every path at
+a fixed small radius) or, when it is null, of the region's area.
 
 Only visual paths are optimised (points and RGBA, Adam on the MSE to the input); the
 frozen structure paths are not touched. After every round but the last: paths whose
@@ -83,7 +84,8 @@ class VisualRefinement(Stage):
                  insert_cover: float = 0.7, insert_area_ratio: float = 1.1, remove_threshold: float = 7.0,
                  merge_min_overlap: float = 3.0, merge_colour_distance: float = 0.1, lr_points: float = 1.0,
                  lr_colours: float = 0.01, betas=(0.9, 0.9), eps: float = 1e-6, background=(1.0, 1.0, 1.0),
-                 schedule=None, cleanup: bool = True, init_shape: str = "trace", device: str = "cpu"):
+                 schedule=None, cleanup: bool = True, init_shape: str = "trace", init_radius: float | None = None,
+                 device: str = "cpu"):
         if rounds < 1 or not 0 < add_fraction <= 1 or bins < 1:
             raise UserError("visual.rounds and visual.bins must be >= 1, visual.add_fraction in (0, 1]")
         if iterations < 0 or cleanup_iterations < 0:
@@ -102,7 +104,10 @@ class VisualRefinement(Stage):
             raise UserError("visual.schedule must be a list of positive block sizes")
         if init_shape not in ("trace", "circle"):
             raise UserError(f"visual.init_shape must be trace or circle, got {init_shape!r}")
+        if init_radius is not None and init_radius <= 0:
+            raise UserError(f"visual.init_radius must be > 0 px (or null), got {init_radius!r}")
         self.cleanup, self.init_shape, self.device = bool(cleanup), init_shape, device
+        self.init_radius = None if init_radius is None else float(init_radius)
 
     # -- pieces of a round ----------------------------------------------------------------
     def _render(self, scene: Scene) -> torch.Tensor:
@@ -142,15 +147,19 @@ class VisualRefinement(Stage):
         return len(regions)
 
     def new_path(self, region: np.ndarray):
-        """A path for an error region: its traced outline, or (LIVE) a circle of equal area
-        at its centroid."""
+        """A path for an error region: its traced outline, or (LIVE) a circle: of the region's
+        area at its centroid, or of ``init_radius`` at the region's pixel nearest its centroid
+        (LIVE's rule, which keeps the centre inside a region that is not convex)."""
         if self.init_shape == "trace":
             return trace_path(region, self.epsilon * self._scale, self.bridge_width * self._scale)
         from vector.geometry import circle_points
 
         rows, cols = np.nonzero(region)
-        radius = max(1.0, float(np.sqrt(len(rows) / np.pi)))
-        return circle_points(float(cols.mean()) + 0.5, float(rows.mean()) + 0.5, radius)
+        if self.init_radius is None:
+            radius = max(1.0, float(np.sqrt(len(rows) / np.pi)))
+            return circle_points(float(cols.mean()) + 0.5, float(rows.mean()) + 0.5, radius)
+        nearest = int(np.argmin((rows - rows.mean()) ** 2 + (cols - cols.mean()) ** 2))
+        return circle_points(float(cols[nearest]) + 0.5, float(rows[nearest]) + 0.5, max(0.5, self.init_radius * self._scale))
 
     def optimise(self, scene: Scene, target: torch.Tensor, steps: int, label: str) -> list[float]:
         """Adam on the visual paths' points and fills against ``target``; return the losses."""

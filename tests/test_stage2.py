@@ -46,6 +46,22 @@ def test_error_regions_are_ranked_by_size():
     assert error_regions(np.zeros((8, 8)), bins=4, count=3, min_area=1) == []
 
 
+def test_live_circles_start_inside_a_non_convex_region():
+    region = np.zeros((64, 64), bool)
+    region[4:60, 4:12] = True    # an L: its centroid lies outside it
+    region[52:60, 4:60] = True
+    rows, cols = np.nonzero(region)
+    fixed = refinement(init_shape="circle", init_radius=16.0).new_path(region).numpy()
+    centre = fixed.mean(0)
+    assert region[int(centre[1]), int(centre[0])]
+    assert np.allclose(np.linalg.norm(fixed[::3] - centre, axis=1), 16.0 * 64 / 512, atol=1e-3)
+    equal_area = refinement(init_shape="circle").new_path(region).numpy()
+    assert np.allclose(equal_area.mean(0), (cols.mean() + 0.5, rows.mean() + 0.5), atol=1e-3)
+    assert np.allclose(np.linalg.norm(equal_area[::3] - equal_area.mean(0), axis=1), np.sqrt(region.sum() / np.pi), atol=1e-3)
+    with pytest.raises(Exception, match="init_radius"):
+        VisualRefinement(num_paths=4, init_shape="circle", init_radius=0)
+
+
 def test_removal_drops_a_path_hidden_behind_an_opaque_one():
     scene = simple_scene()
     scene.append(square(20, 20, 8), (1.0, 0.0, 0.0, 1.0), layer=1, role="visual")   # hidden

@@ -1,6 +1,9 @@
 # LIVE: paths added in blocks 8, 8, 16, 32, 64, 128 (then 128 again) until N, each at the
-# largest connected error regions against the input (a circle at each region's centroid);
-# all paths optimised after every block.
+# largest connected error regions against the input, as LIVE's release does: small circles
+# (radius 5 px on the 256 px canvases of the experiments) at each region, 200 quantile bins;
+# all paths optimised after every block. LIVE ignores errors below 0.1 and then falls back
+# to random positions; this stage has no such fallback, so it keeps the layered method's
+# lower threshold, which leaves regions to place paths at on flat clipart.
 # The step budget is shared equally by the blocks (the blocks needed for N, see live_steps).
 name: live
 optimize:
@@ -9,7 +12,10 @@ optimize:
   schedule: [8, 8, 16, 32, 64, 128]
   iterations: ${live_steps:${baselines.iterations},${num_paths},[8,8,16,32,64,128]}
   cleanup: false
-  init_shape: circle        # LIVE starts every path as a circle at its error region
+  init_shape: circle        # LIVE starts every path as a circle at its error region ...
+  init_radius: 10.0         # ... of this radius, px at 512 (null: the region's area)
+  error_threshold: ${visual.error_threshold}
+  bins: 200                 # LIVE's quantile bins
   epsilon: ${visual.epsilon}
   lr_points: ${visual.lr_points}
   lr_colours: ${visual.lr_colours}
