@@ -34,7 +34,7 @@ layer_masks:
 init_paths:
   _target_: stages.init_paths.DouglasPeuckerInit
   num_paths: ${num_paths}
-  structure_fraction: 0.25  # share of num_paths the structure layers may use (the paper: at most 0.5; the release: 0.4)
+  structure_fraction: 0.125 # share of num_paths the structure layers may use (the paper: at most 0.5; the release: 0.4)
   epsilon: 2.0              # Douglas-Peucker tolerance, px at 512 (the release: 5)
   bridge_width: 3.0         # width of the lines joining a mask's pieces, px at 512
 
