@@ -83,7 +83,9 @@ export:
   fill_rule: nonzero
 
 # The same figures for every method (stages/evaluate.py); the VeC masks come from this
-# segmentation of the input, whatever segmenter the method itself uses.
+# segmentation of the input, whatever segmenter the method itself uses. Nested masks at three
+# granularities, closer to SAM's whole / part / subpart masks that the paper draws from:
+#   evaluation.segmenter.scale=[4000,16000,64000] evaluation.segmenter.min_size=[2000,8000,32000]
 evaluation:
   segmenter:                # coarse: the masks stand for objects, as the paper's semantic masks do
     _target_: stages.segment.FelzenszwalbSegmenter

@@ -57,22 +57,27 @@ class FelzenszwalbSegmenter(Segmenter):
     """Felzenszwalb-Huttenlocher graph segmentation of each level.
 
     ``scale`` (larger = larger regions) and ``min_size`` are areas in pixels at 512 px,
-    ``sigma`` the pre-smoothing in pixels at 512 px; all follow the canvas.
+    ``sigma`` the pre-smoothing in pixels at 512 px; all follow the canvas. ``scale`` may be
+    a list: one partition per scale, so that the masks nest at several granularities (as
+    SAM's whole / part / subpart masks do); ``min_size`` is then one area or one per scale.
     """
 
     VERSION = 1
 
-    def __init__(self, scale: float = 300.0, sigma: float = 0.8, min_size: float = 100.0, min_area: float = 100.0):
+    def __init__(self, scale=300.0, sigma: float = 0.8, min_size=100.0, min_area: float = 100.0):
         super().__init__(min_area)
-        if scale <= 0 or sigma < 0 or min_size < 0:
-            raise UserError("segmenter.scale must be > 0, sigma and min_size >= 0")
-        self.scale, self.sigma, self.min_size = float(scale), float(sigma), float(min_size)
+        scales = [float(v) for v in (scale if isinstance(scale, (list, tuple)) else [scale])]
+        sizes = [float(v) for v in (min_size if isinstance(min_size, (list, tuple)) else [min_size] * len(scales))]
+        if not scales or len(sizes) != len(scales) or min(scales) <= 0 or sigma < 0 or min(sizes) < 0:
+            raise UserError("segmenter.scale must be > 0 (or a list of them), sigma >= 0, and min_size >= 0 "
+                            "(one value, or one per scale)")
+        self.scales, self.sigma, self.min_sizes = scales, float(sigma), sizes
 
     def segment(self, image):
         factor = length_scale(image)
-        labels = felzenszwalb(image, scale=self.scale * factor ** 2, sigma=self.sigma * factor,
-                              min_size=max(1, int(round(self.min_size * factor ** 2))), channel_axis=-1)
-        return [labels]
+        return [felzenszwalb(image, scale=scale * factor ** 2, sigma=self.sigma * factor,
+                             min_size=max(1, int(round(size * factor ** 2))), channel_axis=-1)
+                for scale, size in zip(self.scales, self.min_sizes)]
 
 
 class HierarchicalSegmenter(Segmenter):

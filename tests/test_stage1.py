@@ -79,6 +79,23 @@ def test_merge_regions_gives_nested_partitions():
         assert len(np.unique(coarse[fine == value])) == 1
 
 
+def test_felzenszwalb_with_several_scales_gives_nested_masks():
+    image = np.full((SIZE, SIZE, 3), 0.9, np.float32)
+    image[box(8, 8, 48, 48)] = (0.50, 0.20, 0.20)
+    image[box(8, 8, 28, 48)] = (0.52, 0.20, 0.20)  # a slightly different part of the square
+    scales = (20, 300000)  # the coarse one joins the two parts, not the background
+    single = [load_masks(FelzenszwalbSegmenter(scale=s, min_size=50).run(image={"image": image})) for s in scales]
+    both = load_masks(FelzenszwalbSegmenter(scale=list(scales), min_size=[50, 50]).run(image={"image": image}))
+    assert len(both) == len(single[0]) + len(single[1])
+    whole, part = box(8, 8, 48, 48), box(8, 8, 28, 48)
+    best = lambda shape, masks: max(np.sum(m & shape) / np.sum(m | shape) for m in masks)  # noqa: E731
+    assert best(part, single[0]) > 0.9 and best(whole, single[0]) < 0.9  # fine: the part only
+    assert best(whole, single[1]) > 0.9 and best(part, single[1]) < 0.9  # coarse: the whole only
+    assert best(whole, both) > 0.9 and best(part, both) > 0.9  # both scales: both, nested
+    with pytest.raises(Exception, match="one per scale"):
+        FelzenszwalbSegmenter(scale=[20, 300000], min_size=[50])
+
+
 def test_empty_segmentation_falls_back_to_background(caplog):
     flat = np.full((1, SIZE, SIZE, 3), 0.5, np.float32)
     with caplog.at_level(logging.WARNING):
