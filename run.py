@@ -36,11 +36,9 @@ def _images_in(folder) -> str:
 
 def _live_steps(total, num_paths, schedule) -> int:
     """The step budget shared equally by the blocks LIVE needs to reach ``num_paths``."""
-    blocks, count = 0, 0
-    while count < int(num_paths):
-        count += int(schedule[min(blocks, len(schedule) - 1)])
-        blocks += 1
-    return max(1, int(total) // max(1, blocks))
+    from stages.visual import schedule_blocks
+
+    return max(1, int(total) // max(1, len(schedule_blocks(list(schedule), 0, int(num_paths)))))
 
 
 def register_resolvers() -> None:

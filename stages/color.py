@@ -121,11 +121,11 @@ class MseColour(ColourFit):
     def fit(self, scene, image, quantised, labels, palette):
         import torch
 
-        from vector.raster import composite, coverage
+        from vector.raster import composite, scene_coverage
 
         target = torch.as_tensor(image)
         with torch.no_grad():
-            cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
+            cov = scene_coverage(scene)
         rgb = torch.stack([p.fill[:3] for p in scene.paths]).clone().requires_grad_()
         alpha = torch.stack([p.fill[3:] for p in scene.paths])
         optimizer = torch.optim.Adam([rgb], lr=self.lr, betas=(0.9, 0.9), eps=1e-6)

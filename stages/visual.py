@@ -74,6 +74,17 @@ def error_regions(error: np.ndarray, bins: int, count: int, min_area: float) -> 
     return [mask for _, mask in regions]
 
 
+def schedule_blocks(schedule: list[int], start: int, num_paths: int) -> list[int]:
+    """The blocks of paths a schedule adds to go from ``start`` to ``num_paths`` paths: its
+    sizes in order, the last one repeated, the final block cut to what is missing."""
+    blocks, total = [], start
+    while total < num_paths:
+        size = int(schedule[min(len(blocks), len(schedule) - 1)])
+        blocks.append(min(size, num_paths - total))
+        total += blocks[-1]
+    return blocks
+
+
 class VisualRefinement(Stage):
     VERSION = 1
     LIBRARIES = ("torch", "numpy", "scipy", "opencv-contrib-python-headless")
@@ -113,13 +124,10 @@ class VisualRefinement(Stage):
     def _render(self, scene: Scene) -> torch.Tensor:
         import torch
 
-        from vector.raster import composite, coverage
+        from vector.raster import render_scene
 
         with torch.no_grad():
-            cov = coverage([p.points for p in scene.paths], scene.width, scene.height,
-                           contours=[p.contours for p in scene.paths])
-            fills = torch.stack([p.fill for p in scene.paths]) if scene.paths else torch.zeros(0, 4)
-            return composite(cov, fills, self._bg)
+            return render_scene(scene, self._bg)
 
     def add_paths(self, scene: Scene, count: int, image: np.ndarray, quantised: np.ndarray) -> int:
         """Add up to ``count`` paths at the largest error regions; return how many were added."""
@@ -180,7 +188,8 @@ class VisualRefinement(Stage):
         for _ in tqdm(range(steps), desc=label, leave=False, disable=None):
             optimizer.zero_grad()
             all_fills = fixed_fills.index_put((index,), fills)
-            cov = coverage(points, scene.width, scene.height, ids=[p.id for p in scene.paths])
+            cov = coverage(points, scene.width, scene.height, ids=[p.id for p in scene.paths],
+                           contours=[p.contours for p in scene.paths])
             loss = ((composite(cov, all_fills, self._bg) - target) ** 2).mean()
             loss.backward()
             optimizer.step()
@@ -197,13 +206,13 @@ class VisualRefinement(Stage):
         """Drop visual paths whose absence changes the render by <= the threshold."""
         import torch
 
-        from vector.raster import composite, coverage
+        from vector.raster import composite, scene_coverage
 
         threshold = self.remove_threshold * self._area
         if not scene.paths:
             return 0
         with torch.no_grad():
-            cov = coverage([p.points for p in scene.paths], scene.width, scene.height)
+            cov = scene_coverage(scene)
             fills = torch.stack([p.fill for p in scene.paths])
             removed: set[int] = set()
             current = composite(cov, fills, self._bg)
@@ -253,15 +262,10 @@ class VisualRefinement(Stage):
         return len(merged)
 
     def blocks(self, start: int) -> list[int] | None:
-        """Block sizes from ``schedule`` until ``num_paths`` (the last one repeats), or None."""
+        """Block sizes from ``schedule`` from ``start`` paths until ``num_paths``, or None."""
         if self.schedule is None:
             return None
-        blocks, total = [], start
-        while total < self.num_paths:
-            size = self.schedule[min(len(blocks), len(self.schedule) - 1)]
-            blocks.append(min(size, self.num_paths - total))
-            total += blocks[-1]
-        return blocks or [0]
+        return schedule_blocks(self.schedule, start, self.num_paths) or [0]
 
     # -- the stage ----------------------------------------------------------------------
     def run(self, scene: dict, image: dict) -> dict:
@@ -282,9 +286,10 @@ class VisualRefinement(Stage):
         structure_points = [p.points.clone() for p in scene.paths if p.frozen]
         history = []
         blocks = self.blocks(len(scene))
-        for round_index in range(len(blocks) if blocks is not None else self.rounds):
+        rounds = len(blocks) if blocks is not None else self.rounds
+        for round_index in range(rounds):
             missing = self.num_paths - len(scene)
-            last = round_index == (len(blocks) if blocks is not None else self.rounds) - 1
+            last = round_index == rounds - 1
             if blocks is not None:
                 wanted = min(blocks[round_index], missing)
             else:
