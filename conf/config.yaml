@@ -102,7 +102,6 @@ evaluation:
     seed: ${seed}
     caption: null           # for CLIP similarity (needs local CLIP weights)
     clip_model: openai/clip-vit-base-patch32
-    fill_rule: ${export.fill_rule}
 
 # Baselines (conf/method/diffvg.yaml, live.yaml, onr.yaml, vtracer.yaml). Every
 # differentiable method gets the same budget of optimisation steps as the layered one:

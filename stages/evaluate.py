@@ -98,13 +98,12 @@ class Evaluate(Stage):
 
     def __init__(self, vec_masks: int = 4, vec_inside: float = 0.85, vec_touch: float = 0.05,
                  vec_min_share: float = 0.02, seed: int = 0,
-                 caption: str | None = None, clip_model: str = "openai/clip-vit-base-patch32",
-                 fill_rule: str = "nonzero"):
+                 caption: str | None = None, clip_model: str = "openai/clip-vit-base-patch32"):
         if vec_masks < 1 or not 0 < vec_inside <= 1:
             raise UserError("evaluation.metrics.vec_masks must be >= 1 and vec_inside in (0, 1]")
         self.vec_masks, self.vec_inside, self.vec_min_share = int(vec_masks), float(vec_inside), float(vec_min_share)
         self.vec_touch = float(vec_touch)
-        self.seed, self.caption, self.clip_model, self.fill_rule = int(seed), caption, clip_model, fill_rule
+        self.seed, self.caption, self.clip_model = int(seed), caption, clip_model
 
     def run(self, export: dict, image: dict, segmentation: dict) -> dict:
         from stages.export import image_metrics
