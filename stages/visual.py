@@ -14,7 +14,10 @@ With ``schedule`` (a list of block sizes, the last repeated) the rounds add thos
 instead, until ``num_paths`` (LIVE's schedule); ``cleanup: false`` skips the clean-up;
 ``init_shape: circle`` starts each new path as a circle (LIVE) instead of the region's
 traced outline: of radius ``init_radius`` (px at 512; LIVE's release starts every path at
-a fixed small radius) or, when it is null, of the region's area.
+a fixed small radius) or, when it is null, of the region's area. LIVE's two losses are
+options: ``udf_distance`` (px at 512) weights the squared error by LIVE's UDF, 1 on the
+boundary of the paths added in the round, falling to 0 at that distance, with the weights
+of earlier rounds kept; ``xing_weight`` adds LIVE's self-crossing (Xing) loss of those paths.
 
 Only visual paths are optimised (points and RGBA, Adam on the MSE to the input); the
 frozen structure paths are not touched. After every round but the last: paths whose
@@ -74,6 +77,18 @@ def error_regions(error: np.ndarray, bins: int, count: int, min_area: float) -> 
     return [mask for _, mask in regions]
 
 
+def boundary_weight(mask: np.ndarray, distance: float) -> np.ndarray:
+    """LIVE's UDF weight (H, W) in [0, 1]: 1 on the boundary of ``mask`` (bool (H, W)),
+    falling linearly to 0 at ``distance`` pixels from it, inside and outside alike; all 0
+    when the mask is empty or full (there is no boundary)."""
+    if not mask.any() or mask.all():
+        return np.zeros(mask.shape, np.float32)
+    # A pixel's distance to the nearest pixel of the other side, less half a pixel: the
+    # boundary runs between the two.
+    unsigned = ndimage.distance_transform_edt(mask) + ndimage.distance_transform_edt(~mask) - 0.5
+    return np.clip(1.0 - unsigned / distance, 0.0, 1.0).astype(np.float32)
+
+
 def schedule_blocks(schedule: list[int], start: int, num_paths: int) -> list[int]:
     """The blocks of paths a schedule adds to go from ``start`` to ``num_paths`` paths: its
     sizes in order, the last one repeated, the final block cut to what is missing."""
@@ -96,7 +111,7 @@ class VisualRefinement(Stage):
                  merge_min_overlap: float = 3.0, merge_colour_distance: float = 0.1, lr_points: float = 1.0,
                  lr_colours: float = 0.01, betas=(0.9, 0.9), eps: float = 1e-6, background=(1.0, 1.0, 1.0),
                  schedule=None, cleanup: bool = True, init_shape: str = "trace", init_radius: float | None = None,
-                 device: str = "cpu"):
+                 udf_distance: float | None = None, xing_weight: float = 0.0, device: str = "cpu"):
         if rounds < 1 or not 0 < add_fraction <= 1 or bins < 1:
             raise UserError("visual.rounds and visual.bins must be >= 1, visual.add_fraction in (0, 1]")
         if iterations < 0 or cleanup_iterations < 0:
@@ -117,6 +132,12 @@ class VisualRefinement(Stage):
             raise UserError(f"visual.init_shape must be trace or circle, got {init_shape!r}")
         if init_radius is not None and init_radius <= 0:
             raise UserError(f"visual.init_radius must be > 0 px (or null), got {init_radius!r}")
+        if udf_distance is not None and udf_distance <= 0:
+            raise UserError(f"visual.udf_distance must be > 0 px (or null), got {udf_distance!r}")
+        if xing_weight < 0:
+            raise UserError(f"visual.xing_weight must be >= 0, got {xing_weight!r}")
+        self.udf_distance = None if udf_distance is None else float(udf_distance)
+        self.xing_weight = float(xing_weight)
         self.cleanup, self.init_shape, self.device = bool(cleanup), init_shape, device
         self.init_radius = None if init_radius is None else float(init_radius)
 
@@ -169,10 +190,17 @@ class VisualRefinement(Stage):
         nearest = int(np.argmin((rows - rows.mean()) ** 2 + (cols - cols.mean()) ** 2))
         return circle_points(float(cols[nearest]) + 0.5, float(rows[nearest]) + 0.5, max(0.5, self.init_radius * self._scale))
 
-    def optimise(self, scene: Scene, target: torch.Tensor, steps: int, label: str) -> list[float]:
-        """Adam on the visual paths' points and fills against ``target``; return the losses."""
+    def optimise(self, scene: Scene, target: torch.Tensor, steps: int, label: str,
+                 new: frozenset = frozenset()) -> list[float]:
+        """Adam on the visual paths' points and fills against ``target``; return the losses.
+
+        ``new``: ids of the paths added this round, which LIVE's losses look at: with
+        ``udf_distance`` the squared error counts only near their boundary (and near those of
+        earlier rounds, whose weights are kept), with ``xing_weight`` their self-crossing.
+        """
         import torch
 
+        from vector.geometry import crossing_penalty
         from vector.raster import composite, coverage
 
         movable = [k for k, p in enumerate(scene.paths) if not p.frozen]
@@ -184,18 +212,35 @@ class VisualRefinement(Stage):
         fills = fixed_fills[index].clone().requires_grad_()
         optimizer = torch.optim.Adam([{"params": [points[k] for k in movable], "lr": self.lr_points},
                                       {"params": [fills], "lr": self.lr_colours}], betas=self.betas, eps=self.eps)
+        fresh = [k for k, p in enumerate(scene.paths) if p.id in new and not p.frozen]
         losses = []
         for _ in tqdm(range(steps), desc=label, leave=False, disable=None):
             optimizer.zero_grad()
             all_fills = fixed_fills.index_put((index,), fills)
             cov = coverage(points, scene.width, scene.height, ids=[p.id for p in scene.paths],
                            contours=[p.contours for p in scene.paths])
-            loss = ((composite(cov, all_fills, self._bg) - target) ** 2).mean()
+            error = (composite(cov, all_fills, self._bg) - target) ** 2
+            if self.udf_distance is None:
+                loss = error.mean()
+            else:
+                error = error.mean(-1)
+                with torch.no_grad():
+                    union = torch.zeros_like(error, dtype=torch.bool)
+                    for k in fresh:
+                        union |= cov.dense(k) >= 0.5
+                    weight = np.clip(boundary_weight(union.cpu().numpy(), self.udf_distance * self._scale)
+                                     + self._kept_weight, 0.0, 1.0)
+                loss = (error * torch.as_tensor(weight, device=error.device)).mean()
+            if self.xing_weight and fresh:
+                loss = loss + self.xing_weight * torch.stack(
+                    [crossing_penalty(points[k], scene.paths[k].contours) for k in fresh]).mean()
             loss.backward()
             optimizer.step()
             with torch.no_grad():
                 fills.clamp_(0.0, 1.0)
             losses.append(loss.item())
+        if self.udf_distance is not None:
+            self._kept_weight = weight
         with torch.no_grad():
             for j, k in enumerate(movable):
                 scene.paths[k].points = points[k].detach()
@@ -283,6 +328,7 @@ class VisualRefinement(Stage):
         self._scale = length_scale(picture)
         self._area = picture.shape[0] * picture.shape[1] / REFERENCE_SIZE ** 2
         self._visual_layer = max((p.layer for p in scene.paths), default=-1) + 1
+        self._kept_weight = np.zeros(picture.shape[:2], np.float32)
         structure_points = [p.points.clone() for p in scene.paths if p.frozen]
         history = []
         blocks = self.blocks(len(scene))
@@ -294,8 +340,10 @@ class VisualRefinement(Stage):
                 wanted = min(blocks[round_index], missing)
             else:
                 wanted = missing if last else int(self.add_fraction * missing)
+            before = {p.id for p in scene.paths}
             added = self.add_paths(scene, wanted, picture, quantised) if wanted > 0 else 0
-            losses = self.optimise(scene, target, self.iterations, f"visual round {round_index}")
+            new = frozenset(p.id for p in scene.paths if p.id not in before)
+            losses = self.optimise(scene, target, self.iterations, f"visual round {round_index}", new)
             removed = merged = 0
             if not last and self.cleanup:
                 removed = self.remove_invisible(scene)

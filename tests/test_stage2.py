@@ -14,7 +14,7 @@ from PIL import Image
 from conftest import FAST, run_cli, run_pipeline
 from pipeline.cache import Cache
 from shapes import square
-from stages.visual import VisualRefinement, error_regions
+from stages.visual import VisualRefinement, boundary_weight, error_regions
 from vector.scene import Scene
 
 SVG = "{http://www.w3.org/2000/svg}"
@@ -27,6 +27,7 @@ def refinement(**overrides):
     stage._bg = torch.ones(3)
     stage._scale, stage._area = 64 / 512, (64 / 512) ** 2
     stage._visual_layer = 1
+    stage._kept_weight = np.zeros((64, 64), np.float32)
     return stage
 
 
@@ -60,6 +61,50 @@ def test_live_circles_start_inside_a_non_convex_region():
     assert np.allclose(np.linalg.norm(equal_area[::3] - equal_area.mean(0), axis=1), np.sqrt(region.sum() / np.pi), atol=1e-3)
     with pytest.raises(Exception, match="init_radius"):
         VisualRefinement(num_paths=4, init_shape="circle", init_radius=0)
+
+
+def test_udf_weight_is_one_on_the_boundary_and_zero_beyond_the_distance():
+    mask = np.zeros((40, 40), bool)
+    mask[10:30, 10:30] = True
+    weight = boundary_weight(mask, 5.0)
+    assert weight[10, 20] == pytest.approx(0.9) and weight[9, 20] == pytest.approx(0.9)  # either side
+    assert weight[12, 20] == pytest.approx(0.5) and weight[7, 20] == pytest.approx(0.5)
+    assert weight[20, 20] == 0 and weight[0, 0] == 0  # farther than 5 px, inside and out
+    assert not boundary_weight(np.zeros((8, 8), bool), 5.0).any() and not boundary_weight(np.ones((8, 8), bool), 5.0).any()
+
+
+def test_udf_loss_ignores_errors_far_from_the_new_paths():
+    from vector.raster import render_scene
+
+    scene = simple_scene()
+    scene.append(square(10, 10, 12), (0.2, 0.4, 0.8, 1.0), layer=1, role="visual")
+    target = render_scene(scene).detach().clone()
+    target[48:60, 48:60] = 0.0  # an error 26 px from the new path
+    start = scene.paths[1].points.clone()
+    new = frozenset({scene.paths[1].id})
+    weighted = refinement(udf_distance=40.0)  # 5 px at 64
+    assert weighted.optimise(scene, target, 3, "udf", new) == [0.0, 0.0, 0.0]
+    assert torch.equal(scene.paths[1].points, start)
+    assert refinement().optimise(scene, target, 1, "mse", new)[0] > 0.01
+    with pytest.raises(Exception, match="udf_distance"):
+        VisualRefinement(num_paths=4, udf_distance=0)
+
+
+def test_xing_loss_is_zero_for_circles_and_positive_for_a_looping_segment():
+    from vector.geometry import circle_points, crossing_penalty
+
+    circle = circle_points(20, 20, 8)
+    assert crossing_penalty(circle).item() == 0 and crossing_penalty(circle.flip(0)).item() == 0
+    # One segment (A, B, C, D=A) whose end handle CD comes back across its start handle AB.
+    loop = torch.tensor([[0.0, 0.0], [4.0, 4.0], [8.0, 4.0]], requires_grad=True)
+    penalty = crossing_penalty(loop)
+    assert penalty.item() > 0.1
+    penalty.backward()
+    with torch.no_grad():
+        assert crossing_penalty(loop - 0.5 * loop.grad).item() < penalty.item()
+    # Two contours: each segment closes on the start of its own contour.
+    both = torch.cat([circle, circle_points(50, 50, 4)])
+    assert crossing_penalty(both, [4, 4]).item() == 0
 
 
 def test_removal_drops_a_path_hidden_behind_an_opaque_one():

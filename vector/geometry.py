@@ -133,3 +133,31 @@ def offset_polygon(polygon: np.ndarray, distance: float) -> np.ndarray:
     size = np.linalg.norm(miter, axis=1, keepdims=True)
     miter = np.where(size > 2.0, miter * (2.0 / np.maximum(size, 1e-12)), miter)
     return polygon + distance * miter
+
+
+def _sine(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Sine of the angle from vectors ``a`` to ``b`` (rows of (S, 2)); 0 for a null vector."""
+    cross = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return cross / (a.norm(dim=1) * b.norm(dim=1)).clamp_min(1e-9)
+
+
+def crossing_penalty(points: torch.Tensor, contours: list[int] | None = None) -> torch.Tensor:
+    """LIVE's Xing loss of one closed path ((3S, 2) points), a differentiable scalar >= 0.
+
+    For each cubic segment with control points A, B, C, D: when the handle AB turns one way
+    into BC, the end handle CD must not point back across AB (the sine from AB to CD keeps
+    the sign of the sine from AB to BC); otherwise the segment loops over itself. The penalty
+    is how far that sine has the wrong sign, averaged over the segments. ``contours`` lists
+    the segments of each closed contour (None: one contour).
+    """
+    sizes = contours or [points.shape[0] // 3]
+    starts, ends = points[0::3], []
+    first = 0
+    for size in sizes:  # D of a segment is the start of the next one in its own contour
+        ends.append(torch.roll(starts[first:first + size], -1, dims=0))
+        first += size
+    start, handle_in, handle_out, end = starts, points[1::3], points[2::3], torch.cat(ends)
+    ab, bc, cd = handle_in - start, handle_out - handle_in, end - handle_out
+    turn = _sine(ab, bc) >= 0
+    across = _sine(ab, cd)
+    return torch.where(turn, torch.relu(-across), torch.relu(across)).mean()

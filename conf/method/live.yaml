@@ -3,7 +3,9 @@
 # (radius 5 px on the 256 px canvases of the experiments) at each region, 200 quantile bins;
 # all paths optimised after every block. LIVE ignores errors below 0.1 and then falls back
 # to random positions; this stage has no such fallback, so it keeps the layered method's
-# lower threshold, which leaves regions to place paths at on flat clipart.
+# lower threshold, which leaves regions to place paths at on flat clipart. LIVE's losses:
+# the squared error weighted by its UDF (1 on the boundary of the block's new paths, 0 from
+# 10 px on at 256 px, earlier blocks' weights kept) and its Xing (self-crossing) loss.
 # The step budget is shared equally by the blocks (the blocks needed for N, see live_steps).
 name: live
 optimize:
@@ -16,6 +18,8 @@ optimize:
   init_radius: 10.0         # ... of this radius, px at 512 (null: the region's area)
   error_threshold: ${visual.error_threshold}
   bins: 200                 # LIVE's quantile bins
+  udf_distance: 20.0        # LIVE's UDF loss: the error counts within this distance of the new paths' boundary (px at 512)
+  xing_weight: 3.3e-6       # LIVE's Xing loss: its 0.01 x 1e-3, over 3 for our error averaged over the channels
   epsilon: ${visual.epsilon}
   lr_points: ${visual.lr_points}
   lr_colours: ${visual.lr_colours}
