@@ -4,6 +4,7 @@ defaults:
   - simplifier: l0
   - segmenter: felzenszwalb
   - color: dominant
+  - evaluation/segmenter: coarse   # the VeC reference masks: coarse | nested | sam
   - _self_
 
 input: null            # image path; null = the bundled sample (data/astronaut.png)
@@ -82,17 +83,10 @@ export:
   background: ${canvas.background}
   fill_rule: nonzero
 
-# The same figures for every method (stages/evaluate.py); the VeC masks come from this
-# segmentation of the input, whatever segmenter the method itself uses. Nested masks at three
-# granularities, closer to SAM's whole / part / subpart masks that the paper draws from:
-#   evaluation.segmenter.scale=[4000,16000,64000] evaluation.segmenter.min_size=[2000,8000,32000]
+# The same figures for every method (stages/evaluate.py). The VeC masks come from
+# evaluation.segmenter (conf/evaluation/segmenter/), a segmentation of the input whatever
+# segmenter the method itself uses: coarse (default), nested, or sam (the paper's).
 evaluation:
-  segmenter:                # coarse: the masks stand for objects, as the paper's semantic masks do
-    _target_: stages.segment.FelzenszwalbSegmenter
-    scale: 4000
-    sigma: 0.8
-    min_size: 2000
-    min_area: 2000
   metrics:
     _target_: stages.evaluate.Evaluate
     vec_masks: 4            # random masks of the input's segmentation per image

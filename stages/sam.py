@@ -27,6 +27,9 @@ CHECKPOINTS = {
     "vit_b": "https://dl.fbaipublicfiles.com/segment_anything/sam_vit_b_01ec64.pth",
 }
 CLASSICAL = "the classical segmenters (segmenter=felzenszwalb|hierarchical) need no weights"
+# The same stage segments the levels (segmenter=sam) or gives the VeC reference masks
+# (evaluation/segmenter=sam); the environment variable serves both.
+WHERE = "segmenter.checkpoint=PATH, evaluation.segmenter.checkpoint=PATH or LAYERVEC_SAM_CHECKPOINT=PATH"
 
 
 class SamSegmenter(Segmenter):
@@ -43,16 +46,16 @@ class SamSegmenter(Segmenter):
         try:
             importlib.import_module("segment_anything")
         except ImportError as error:
-            raise UserError(f"segmenter=sam needs segment-anything ({error.name or 'an import'} is missing): "
+            raise UserError(f"SAM needs segment-anything ({error.name or 'an import'} is missing): "
                             f"pip install 'layervec[sam]'; {CLASSICAL}") from None
         name = Path(CHECKPOINTS[model_type]).name
         if checkpoint is None:
-            raise UserError(f"segmenter=sam needs segmenter.checkpoint=PATH to {name}; download it with "
+            raise UserError(f"SAM needs its checkpoint {name} ({WHERE}); download it with "
                             f"`wget {CHECKPOINTS[model_type]}`; {CLASSICAL}")
         self.checkpoint = str(Path(checkpoint).expanduser())
         if not Path(self.checkpoint).is_file():
             raise UserError(f"SAM checkpoint {self.checkpoint!r} does not exist; download {name} with "
-                            f"`wget {CHECKPOINTS[model_type]}` and pass segmenter.checkpoint=PATH; {CLASSICAL}")
+                            f"`wget {CHECKPOINTS[model_type]}` and pass {WHERE}; {CLASSICAL}")
         self.model_type, self.device = model_type, device
         self.settings = dict(points_per_side=int(points_per_side), pred_iou_thresh=float(pred_iou_thresh),
                              stability_score_thresh=float(stability_score_thresh), crop_n_layers=int(crop_n_layers),

@@ -15,9 +15,11 @@ NOT_STAGES = {"hydra", "experiment"}
 
 
 def group_options():
-    for group in sorted(p for p in CONF.iterdir() if p.is_dir() and p.name not in NOT_STAGES):
-        for option in sorted(group.glob("*.yaml")):
-            yield group.name, option.stem
+    """(group, option) of every config group, nested ones (evaluation/segmenter) included."""
+    for option in sorted(CONF.glob("*/**/*.yaml")):
+        group = option.parent.relative_to(CONF).as_posix()
+        if group.split("/")[0] not in NOT_STAGES:
+            yield group, option.stem
 
 
 def compose_with(*overrides):
@@ -27,7 +29,7 @@ def compose_with(*overrides):
 
 # Options backed by model weights: without the weights they must refuse with a UserError
 # (tests/test_models.py instantiates them on tiny models).
-NEEDS_WEIGHTS = {("simplifier", "sds"), ("segmenter", "sam")}
+NEEDS_WEIGHTS = {("simplifier", "sds"), ("segmenter", "sam"), ("evaluation/segmenter", "sam")}
 
 
 @pytest.mark.parametrize("group, option", list(group_options()))
@@ -37,7 +39,7 @@ def test_option_composes_and_instantiates(group, option, image_file, monkeypatch
     for name, spec in cfg.method.stages.items():
         node = OmegaConf.select(cfg, spec.config)
         assert node is not None and "_target_" in node, f"{group}={option}: stage {name} has no config"
-        if (group, option) in NEEDS_WEIGHTS and spec.config == group:
+        if (group, option) in NEEDS_WEIGHTS and spec.config == group.replace("/", "."):
             with pytest.raises(Exception) as failure:
                 instantiate(node, _convert_="all")
             assert isinstance(failure.value.__cause__ or failure.value, UserError)
@@ -47,7 +49,7 @@ def test_option_composes_and_instantiates(group, option, image_file, monkeypatch
 
 
 def test_every_group_is_exercised():
-    assert {"simplifier", "method"} <= {group for group, _ in group_options()}
+    assert {"simplifier", "method", "evaluation/segmenter"} <= {group for group, _ in group_options()}
     assert len([o for g, o in group_options() if g == "simplifier"]) >= 5
 
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import re
 
 import numpy as np
@@ -107,6 +108,21 @@ def test_experiment_end_to_end_and_report(tmp_path):
     assert sources and all((sweep / "report" / s).exists() for s in sources)
     assert "<svg" in (sweep / "report" / "mse_by_paths.svg").read_text()
     assert "layered" in (sweep / "report" / "summary.md").read_text()
+
+
+def test_swapping_the_vec_reference_recomputes_only_the_evaluation(tmp_path, image_file):
+    from conftest import run_pipeline
+
+    cache = tmp_path / "cache"
+    coarse = run_pipeline(tmp_path / "a", cache, f"input={image_file}", "num_paths=8", *FAST)
+    nested = run_pipeline(tmp_path / "b", cache, f"input={image_file}", "num_paths=8", *FAST,
+                          "evaluation/segmenter=nested")
+    lineage = json.loads((tmp_path / "b" / "lineage.json").read_text())
+    assert {name for name, record in lineage.items() if record["status"] != "hit"} == {"reference_segment", "evaluate"}
+    assert nested["mse"] == coarse["mse"] and nested["vec_masks"] != coarse["vec_masks"]
+    # The nested masks hold the coarse partition's cells and coarser ones.
+    reference = compose_config("evaluation/segmenter=nested").evaluation.segmenter
+    assert list(reference.scale)[0] == compose_config().evaluation.segmenter.scale and len(reference.scale) == 3
 
 
 def test_report_of_an_empty_folder_says_so(tmp_path):
