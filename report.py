@@ -144,7 +144,7 @@ def bar_chart(bars: dict[str, tuple[float, float]], title: str, y_label: str) ->
 
 
 def _label(row: dict) -> str:
-    return row["method"] + (f" [{row['setting']}]" if row["setting"] and row["method"] == "layered" else "")
+    return row["method"] + (f" [{row['setting']}]" if row["setting"] else "")
 
 
 def summary_tables(rows: list[dict]) -> str:

@@ -125,6 +125,17 @@ def test_swapping_the_vec_reference_recomputes_only_the_evaluation(tmp_path, ima
     assert list(reference.scale)[0] == compose_config().evaluation.segmenter.scale and len(reference.scale) == 3
 
 
+def test_report_keeps_apart_the_settings_of_every_method():
+    import report
+
+    row = dict(image="a", num_paths=8, mse=0.01, psnr=20.0, ssim=0.5, paths=8, layers=1, seconds=1.0)
+    rows = [dict(row, method=method, setting=f"evaluation/segmenter={reference}", vec=vec)
+            for method in ("layered", "live") for reference, vec in (("coarse", 0.4), ("nested", 0.8))]
+    table = report.summary_tables(rows)
+    assert "| live [evaluation/segmenter=nested] | 8 | 1 |" in table and "80.0 ± 0.0" in table
+    assert "| live [evaluation/segmenter=coarse] | 8 | 1 |" in table and "40.0 ± 0.0" in table
+
+
 def test_report_of_an_empty_folder_says_so(tmp_path):
     import report
 
