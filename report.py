@@ -52,7 +52,8 @@ def collect(folder: Path) -> list[dict]:
         if hydra_overrides.exists():
             for item in yaml.safe_load(hydra_overrides.read_text()) or []:
                 key, _, value = item.partition("=")
-                if key not in ("input", "method", "num_paths", "dataset") and not key.startswith(("+", "hydra")):
+                key = key.lstrip("+~")  # an added key is a setting like any other
+                if key not in ("input", "method", "num_paths", "dataset", "experiment") and not key.startswith("hydra"):
                     overrides[key] = value
         rows.append({
             "image": Path(str(config.get("input", "?"))).stem,

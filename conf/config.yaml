@@ -75,6 +75,7 @@ visual:
   lr_colours: 0.01
   betas: [0.9, 0.9]
   eps: 1.0e-6
+  contain_weight: 0.0       # > 0: also penalise the share of each visual path outside its segment of the input (not in the paper)
   background: ${canvas.background}
   device: ${device}
 

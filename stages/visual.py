@@ -18,6 +18,10 @@ a fixed small radius) or, when it is null, of the region's area. LIVE's two loss
 options: ``udf_distance`` (px at 512) weights the squared error by LIVE's UDF, 1 on the
 boundary of the paths added in the round, falling to 0 at that distance, with the weights
 of earlier rounds kept; ``xing_weight`` adds LIVE's self-crossing (Xing) loss of those paths.
+``contain_weight`` (not in the paper) adds the mean share of each visual path lying outside
+its segment, the smallest of the input's segments (the ``masks`` input, level 0) that share
+the most pixels with the path when it is first optimised: paths then stay inside the
+objects they were placed on, at some cost in fidelity.
 
 Only visual paths are optimised (points and RGBA, Adam on the MSE to the input); the
 frozen structure paths are not touched. After every round but the last: paths whose
@@ -111,7 +115,8 @@ class VisualRefinement(Stage):
                  merge_min_overlap: float = 3.0, merge_colour_distance: float = 0.1, lr_points: float = 1.0,
                  lr_colours: float = 0.01, betas=(0.9, 0.9), eps: float = 1e-6, background=(1.0, 1.0, 1.0),
                  schedule=None, cleanup: bool = True, init_shape: str = "trace", init_radius: float | None = None,
-                 udf_distance: float | None = None, xing_weight: float = 0.0, device: str = "cpu"):
+                 udf_distance: float | None = None, xing_weight: float = 0.0, contain_weight: float = 0.0,
+                 device: str = "cpu"):
         if rounds < 1 or not 0 < add_fraction <= 1 or bins < 1:
             raise UserError("visual.rounds and visual.bins must be >= 1, visual.add_fraction in (0, 1]")
         if iterations < 0 or cleanup_iterations < 0:
@@ -137,7 +142,9 @@ class VisualRefinement(Stage):
         if xing_weight < 0:
             raise UserError(f"visual.xing_weight must be >= 0, got {xing_weight!r}")
         self.udf_distance = None if udf_distance is None else float(udf_distance)
-        self.xing_weight = float(xing_weight)
+        if contain_weight < 0:
+            raise UserError(f"visual.contain_weight must be >= 0, got {contain_weight!r}")
+        self.xing_weight, self.contain_weight = float(xing_weight), float(contain_weight)
         self.cleanup, self.init_shape, self.device = bool(cleanup), init_shape, device
         self.init_radius = None if init_radius is None else float(init_radius)
 
@@ -213,6 +220,7 @@ class VisualRefinement(Stage):
         optimizer = torch.optim.Adam([{"params": [points[k] for k in movable], "lr": self.lr_points},
                                       {"params": [fills], "lr": self.lr_colours}], betas=self.betas, eps=self.eps)
         fresh = [k for k, p in enumerate(scene.paths) if p.id in new and not p.frozen]
+        outside = self.outside_of_segments(scene, movable) if self.contain_weight else {}
         losses = []
         for _ in tqdm(range(steps), desc=label, leave=False, disable=None):
             optimizer.zero_grad()
@@ -231,6 +239,9 @@ class VisualRefinement(Stage):
                     weight = np.clip(boundary_weight(union.cpu().numpy(), self.udf_distance * self._scale)
                                      + self._kept_weight, 0.0, 1.0)
                 loss = (error * torch.as_tensor(weight, device=error.device)).mean()
+            if outside:
+                loss = loss + self.contain_weight * torch.stack(
+                    [self.share_outside(cov, k, mask) for k, mask in outside.items()]).mean()
             if self.xing_weight and fresh:
                 loss = loss + self.xing_weight * torch.stack(
                     [crossing_penalty(points[k], scene.paths[k].contours) for k in fresh]).mean()
@@ -246,6 +257,36 @@ class VisualRefinement(Stage):
                 scene.paths[k].points = points[k].detach()
                 scene.paths[k].fill = fills[j].detach().clone()
         return losses
+
+    def outside_of_segments(self, scene: Scene, movable: list[int]) -> dict:
+        """For each movable path (index -> bool (H, W)): the pixels outside its segment, the
+        smallest of the segments that share the most pixels with it (fixed at a path's first
+        optimisation, from its shape then)."""
+        from vector.raster import scene_masks
+        from vector.scene import Scene
+
+        unknown = [k for k in movable if scene.paths[k].id not in self._segment_of]
+        if unknown:
+            drawn = scene_masks(Scene(scene.width, scene.height, [scene.paths[k] for k in unknown]))
+            flat = self._segments.reshape(len(self._segments), -1).astype(np.float32)
+            shared = drawn.reshape(len(unknown), -1).astype(np.float32) @ flat.T
+            areas = flat.sum(1)
+            for row, k in enumerate(unknown):
+                best = np.flatnonzero(shared[row] == shared[row].max())
+                self._segment_of[scene.paths[k].id] = int(best[np.argmin(areas[best])])
+        return {k: ~self._segments[self._segment_of[scene.paths[k].id]] for k in movable}
+
+    @staticmethod
+    def share_outside(cov, k: int, outside: np.ndarray) -> torch.Tensor:
+        """The share of path ``k``'s coverage (differentiable) lying on ``outside`` pixels."""
+        import torch
+
+        x0, y0, x1, y1 = cov.boxes[k]
+        if x1 <= x0 or y1 <= y0:
+            return cov.values.new_zeros(())
+        crop = cov.crop(k)
+        off = torch.as_tensor(outside[y0:y1, x0:x1], dtype=crop.dtype, device=crop.device)
+        return (crop * off).sum() / crop.sum().clamp_min(1.0)
 
     def remove_invisible(self, scene: Scene) -> int:
         """Drop visual paths whose absence changes the render by <= the threshold."""
@@ -313,10 +354,21 @@ class VisualRefinement(Stage):
         return schedule_blocks(self.schedule, start, self.num_paths) or [0]
 
     # -- the stage ----------------------------------------------------------------------
-    def run(self, scene: dict, image: dict) -> dict:
+    def run(self, scene: dict, image: dict, masks: dict | None = None) -> dict:
+        """``masks``: the segment stage's artifact, whose masks of the input (level 0) are the
+        segments that ``contain_weight`` keeps each visual path inside."""
         import torch
 
+        from stages.segment import load_masks
         from vector.scene import Scene
+
+        if self.contain_weight:
+            if masks is None:
+                raise UserError("visual.contain_weight needs the segment stage: give the visual stage inputs masks: segment")
+            self._segments = load_masks(masks)[np.asarray(masks["mask_level"]) == 0]
+            if not len(self._segments):
+                self._segments = np.ones((1, *image["image"].shape[:2]), bool)
+        self._segment_of: dict = {}
 
         device = torch.device(self.device)
         picture = image["image"]

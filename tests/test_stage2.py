@@ -28,6 +28,7 @@ def refinement(**overrides):
     stage._scale, stage._area = 64 / 512, (64 / 512) ** 2
     stage._visual_layer = 1
     stage._kept_weight = np.zeros((64, 64), np.float32)
+    stage._segment_of = {}
     return stage
 
 
@@ -88,6 +89,30 @@ def test_udf_loss_ignores_errors_far_from_the_new_paths():
     assert refinement().optimise(scene, target, 1, "mse", new)[0] > 0.01
     with pytest.raises(Exception, match="udf_distance"):
         VisualRefinement(num_paths=4, udf_distance=0)
+
+
+def test_containment_keeps_a_visual_path_inside_its_segment():
+    from vector.raster import render_scene, scene_coverage
+
+    def grown(contain_weight):
+        scene = simple_scene()
+        scene.append(square(8, 20, 12), (0.2, 0.4, 0.8, 1.0), layer=1, role="visual")
+        wanted = simple_scene()
+        wanted.append(square(8, 20, 40), (0.2, 0.4, 0.8, 1.0), layer=1, role="visual")  # wider, across x = 32
+        stage = refinement(contain_weight=contain_weight)
+        left = np.zeros((64, 64), bool)
+        left[:, :32] = True
+        parent = np.ones((64, 64), bool)  # holds the left segment: the smaller one is the path's
+        stage._segments = np.stack([parent, left, ~left])
+        stage.optimise(scene, render_scene(wanted).detach(), 40, "contain")
+        assert stage._segment_of == ({scene.paths[1].id: 1} if contain_weight else {})
+        cov = scene_coverage(scene).masks()[1].numpy()
+        return cov[:, 32:].sum() / cov.sum()
+
+    free, kept = grown(0.0), grown(1.0)
+    assert free > 0.2 and kept < 0.5 * free
+    with pytest.raises(Exception, match="contain_weight"):
+        VisualRefinement(num_paths=4, contain_weight=-1)
 
 
 def test_xing_loss_is_zero_for_circles_and_positive_for_a_looping_segment():
