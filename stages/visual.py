@@ -141,9 +141,9 @@ class VisualRefinement(Stage):
             raise UserError(f"visual.udf_distance must be > 0 px (or null), got {udf_distance!r}")
         if xing_weight < 0:
             raise UserError(f"visual.xing_weight must be >= 0, got {xing_weight!r}")
-        self.udf_distance = None if udf_distance is None else float(udf_distance)
         if contain_weight < 0:
             raise UserError(f"visual.contain_weight must be >= 0, got {contain_weight!r}")
+        self.udf_distance = None if udf_distance is None else float(udf_distance)
         self.xing_weight, self.contain_weight = float(xing_weight), float(contain_weight)
         self.cleanup, self.init_shape, self.device = bool(cleanup), init_shape, device
         self.init_radius = None if init_radius is None else float(init_radius)
@@ -235,7 +235,8 @@ class VisualRefinement(Stage):
                 with torch.no_grad():
                     union = torch.zeros_like(error, dtype=torch.bool)
                     for k in fresh:
-                        union |= cov.dense(k) >= 0.5
+                        x0, y0, x1, y1 = cov.boxes[k]
+                        union[y0:y1, x0:x1] |= cov.crop(k) >= 0.5
                     weight = np.clip(boundary_weight(union.cpu().numpy(), self.udf_distance * self._scale)
                                      + self._kept_weight, 0.0, 1.0)
                 loss = (error * torch.as_tensor(weight, device=error.device)).mean()
@@ -259,34 +260,33 @@ class VisualRefinement(Stage):
         return losses
 
     def outside_of_segments(self, scene: Scene, movable: list[int]) -> dict:
-        """For each movable path (index -> bool (H, W)): the pixels outside its segment, the
-        smallest of the segments that share the most pixels with it (fixed at a path's first
-        optimisation, from its shape then)."""
-        from vector.raster import scene_masks
-        from vector.scene import Scene
-
-        unknown = [k for k in movable if scene.paths[k].id not in self._segment_of]
-        if unknown:
-            drawn = scene_masks(Scene(scene.width, scene.height, [scene.paths[k] for k in unknown]))
-            flat = self._segments.reshape(len(self._segments), -1).astype(np.float32)
-            shared = drawn.reshape(len(unknown), -1).astype(np.float32) @ flat.T
-            areas = flat.sum(1)
-            for row, k in enumerate(unknown):
-                best = np.flatnonzero(shared[row] == shared[row].max())
-                self._segment_of[scene.paths[k].id] = int(best[np.argmin(areas[best])])
-        return {k: ~self._segments[self._segment_of[scene.paths[k].id]] for k in movable}
-
-    @staticmethod
-    def share_outside(cov, k: int, outside: np.ndarray) -> torch.Tensor:
-        """The share of path ``k``'s coverage (differentiable) lying on ``outside`` pixels."""
+        """For each movable path (index -> float tensor (H, W), 1 outside): the pixels outside
+        its segment, the smallest of the segments that share the most pixels with it (fixed
+        at a path's first optimisation, from its shape then)."""
         import torch
 
+        from vector.raster import scene_masks
+
+        unknown = scene.select(lambda p: not p.frozen and p.id not in self._segment_of)
+        if len(unknown):
+            flat = self._segments.reshape(len(self._segments), -1).astype(np.float32)
+            shared = scene_masks(unknown).reshape(len(unknown), -1).astype(np.float32) @ flat.T
+            areas = flat.sum(1)
+            for row, path in enumerate(unknown.paths):
+                best = np.flatnonzero(shared[row] == shared[row].max())
+                self._segment_of[path.id] = int(best[np.argmin(areas[best])])
+        device = scene.paths[movable[0]].points.device if movable else None
+        return {k: torch.as_tensor(~self._segments[self._segment_of[scene.paths[k].id]], dtype=torch.float32,
+                                   device=device) for k in movable}
+
+    @staticmethod
+    def share_outside(cov, k: int, outside: torch.Tensor) -> torch.Tensor:
+        """The share of path ``k``'s coverage (differentiable) lying where ``outside`` is 1."""
         x0, y0, x1, y1 = cov.boxes[k]
         if x1 <= x0 or y1 <= y0:
             return cov.values.new_zeros(())
         crop = cov.crop(k)
-        off = torch.as_tensor(outside[y0:y1, x0:x1], dtype=crop.dtype, device=crop.device)
-        return (crop * off).sum() / crop.sum().clamp_min(1.0)
+        return (crop * outside[y0:y1, x0:x1]).sum() / crop.sum().clamp_min(1.0)
 
     def remove_invisible(self, scene: Scene) -> int:
         """Drop visual paths whose absence changes the render by <= the threshold."""
