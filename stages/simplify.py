@@ -117,7 +117,7 @@ class L0Simplifier(Simplifier):
     the solver's continuation rate.
     """
 
-    VERSION = 1
+    VERSION = 2  # 2: mirrored borders (1 wrapped around: a shape at one edge bled into the opposite one)
 
     def __init__(self, lambdas=(0.005, 0.01, 0.02, 0.04), kappa: float = 2.0):
         self.lambdas = _positive_list("simplifier.lambdas", lambdas)
@@ -126,8 +126,15 @@ class L0Simplifier(Simplifier):
         self.kappa = float(kappa)
 
     def simplify(self, image):
+        # l0Smooth solves in the Fourier domain, so it treats the image as periodic: the
+        # bottom rows are the top rows' neighbours. Smoothing the image mirrored into a
+        # 2H x 2W tile makes every border meet its own reflection (the period of the tile),
+        # so nothing crosses from one edge to the other; the top-left quarter is the result.
+        height, width = image.shape[:2]
+        tile = np.concatenate([image, image[::-1]], axis=0)
+        tile = np.ascontiguousarray(np.concatenate([tile, tile[:, ::-1]], axis=1))
         # l0Smooth writes into its source buffer, so each call gets its own copy.
-        return [cv2.ximgproc.l0Smooth(image.copy(), None, lam, self.kappa) for lam in self.lambdas]
+        return [cv2.ximgproc.l0Smooth(tile.copy(), None, lam, self.kappa)[:height, :width] for lam in self.lambdas]
 
 
 def mean_colour_fill(image: np.ndarray, labels: np.ndarray) -> np.ndarray:

@@ -61,3 +61,15 @@ def test_lengths_scale_with_canvas():
     big_last = simplifier.run(image={"image": big})["levels"][-1]
     down = cv2.resize(big_last, (64, 64), interpolation=cv2.INTER_AREA)
     assert np.abs(down - small_last).mean() < 0.02
+
+
+def test_l0_levels_do_not_wrap_around_the_borders():
+    # A dark shape touching the bottom edge of a white canvas: a periodic solver pulls the
+    # top rows towards it (the top row fell to 0.76 at lambda 0.04 before the borders were
+    # mirrored); the top rows must stay white.
+    image = np.ones((64, 64, 3), np.float32)
+    image[44:, 20:44] = 0.05
+    levels = make("l0").run(image={"image": image})["levels"]
+    for level in levels[1:]:
+        assert level[:8].min() > 0.97, level[:8].min()
+        assert level[-4:, 24:40].max() < 0.4  # the shape itself is kept
