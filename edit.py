@@ -54,7 +54,7 @@ def _load(path: Path):
 
 
 def _object(scene, args, rule):
-    from vector.edit import path_at, select_object
+    from vector.edit import object_at, select_object
     from vector.raster import scene_masks
 
     masks = scene_masks(scene, rule)
@@ -62,18 +62,16 @@ def _object(scene, args, rule):
         index = next((k for k, p in enumerate(scene.paths) if p.id == args.id), None)
         if index is None:
             raise EditError(f"no path has id {args.id}")
-    else:
-        if args.at is None:
-            raise EditError("give --at X,Y or --id N")
-        try:
-            index = path_at(scene, *args.at, masks=masks)
-            if index < 0:  # scenes read from other tools may have no structure role
-                index = path_at(scene, *args.at, masks=masks, role=None)
-        except ValueError as error:
-            raise EditError(str(error)) from None
-        if index < 0:
-            raise EditError(f"no path covers the point {args.at[0]:g},{args.at[1]:g}")
-    return select_object(scene, index, masks=masks)
+        return select_object(scene, index, masks=masks)
+    if args.at is None:
+        raise EditError("give --at X,Y or --id N")
+    try:
+        chosen = object_at(scene, *args.at, masks=masks)
+    except ValueError as error:
+        raise EditError(str(error)) from None
+    if not chosen:
+        raise EditError(f"no path covers the point {args.at[0]:g},{args.at[1]:g}")
+    return chosen
 
 
 def _write(scene, background, rule, out: Path) -> None:

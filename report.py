@@ -7,8 +7,10 @@ Writes into ``DIR`` (default ``MULTIRUN_DIR/report``):
 - ``mse_by_paths.svg``: MSE against the path count, one line per method (the paper's plot);
 - ``vec.svg`` and ``vec.csv``: VeC mean and standard deviation per method (its table);
 - ``summary.md``: the tables as markdown (mean over images per method and path count, and
-  per swept setting for ablations);
-- ``index.html``: per image, the input, every run's render and its accumulated layers.
+  per swept setting for ablations; with true objects, a second table of the selection and
+  level-of-detail figures);
+- ``index.html``: per image, the input, every run's render, a strip (input, structure alone,
+  first 25 % of the paths, final) and its accumulated layers.
 """
 from __future__ import annotations
 
@@ -22,8 +24,10 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+# Figures against true objects (evaluation/segmenter=svg) and of the first paths alone.
+OBJECT_FIGURES = ["edit_iou", "select_iou", "select_precision", "lod_mse_25", "lod_mse_50", "structure_mse"]
 COLUMNS = ["image", "method", "simplifier", "segmenter", "num_paths", "mse", "psnr", "ssim", "vec", "paths",
-           "layers", "seconds", "setting", "run"]
+           "layers", "seconds", *OBJECT_FIGURES, "setting", "run"]
 COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf"]
 
 
@@ -64,6 +68,7 @@ def collect(folder: Path) -> list[dict]:
             "mse": metrics.get("mse"), "psnr": metrics.get("psnr"), "ssim": metrics.get("ssim"),
             "vec": metrics.get("vec"), "paths": metrics.get("num_paths"), "layers": metrics.get("num_layers"),
             "seconds": (metrics.get("seconds") or {}).get("total"),
+            **{key: metrics.get(key) for key in OBJECT_FIGURES},
             "setting": overrides,
             "run": os.path.relpath(run, folder),
         })
@@ -164,6 +169,14 @@ def summary_tables(rows: list[dict]) -> str:
         seconds = _mean_std([r["seconds"] for r in members])[0]
         lines.append(f"| {label} | {paths} | {len(members)} | {mse:.5f} | {psnr:.2f} | {ssim:.3f} | {vec:.1f} ± {vec_std:.1f} "
                      f"| {count:.0f} | {layers:.1f} | {seconds:.1f} |")
+    if any(r.get(key) is not None for r in rows for key in OBJECT_FIGURES):
+        lines += ["", "| method / setting | N | images | " + " | ".join(OBJECT_FIGURES) + " |",
+                  "|---|---|---|" + "---|" * len(OBJECT_FIGURES)]
+        for (label, paths), members in sorted(groups.items(), key=lambda item: (item[0][0], item[0][1] or 0)):
+            means = [_mean_std([r.get(key) for r in members])[0] for key in OBJECT_FIGURES]
+            lines.append(f"| {label} | {paths} | {len(members)} | "
+                         + " | ".join("-" if m != m else (f"{m:.3f}" if "iou" in k or "precision" in k else f"{m:.5f}")
+                                      for k, m in zip(OBJECT_FIGURES, means)) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -190,6 +203,16 @@ def html_page(rows: list[dict], folder: Path, out: Path) -> str:
             parts.append(f'<figure><img src="{link(row["run"], "final.png")}" alt="{html.escape(_label(row))}">'
                          f"<figcaption>{caption}</figcaption></figure>")
         parts.append("</div>")
+        for row in members:
+            # The strip: what the SVG shows with its front hidden, up to the whole of it.
+            strip = [("input.png", "input"), ("lod/structure.png", "structure alone"), ("lod/first_25.png", "first 25 %"),
+                     ("final.png", "final")]
+            shown = [(name, caption) for name, caption in strip if (folder / row["run"] / name).exists()]
+            if len(shown) > 2:
+                parts.append(f'<div class="layers"><b>{html.escape(_label(row))} N={row["num_paths"]}: levels of detail</b><br>')
+                for name, caption in shown:
+                    parts.append(f'<figure><img src="{link(row["run"], name)}" alt="{caption}"><figcaption>{caption}</figcaption></figure>')
+                parts.append("</div>")
         for row in members:
             layers = sorted((folder / row["run"] / "layers").glob("upto_*.png"), key=lambda p: int(p.stem.split("_")[1]))
             if len(layers) > 1:

@@ -22,12 +22,15 @@ log = logging.getLogger("layervec")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".tif", ".tiff")
 
 
-def _images_in(folder) -> str:
-    """The image files of ``folder``, comma-separated, as a sweep over ``input``."""
+def _images_in(folder, with_source: bool = False) -> str:
+    """The image files of ``folder`` (only those with an SVG source of the same name beside
+    them when ``with_source``), comma-separated, as a sweep over ``input``."""
     path = Path(str(folder)).expanduser()
     if not path.is_absolute() and not path.is_dir():
         path = REPO / path  # the bundled data/ from anywhere
     files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) if path.is_dir() else []
+    if with_source:
+        files = [p for p in files if p.with_suffix(".svg").is_file()]
     if not files:
         # A sweep over nothing would silently run nothing.
         return str(path / "(no images here)")
@@ -42,11 +45,12 @@ def _live_steps(total, num_paths, schedule) -> int:
 
 
 def register_resolvers() -> None:
-    """Config helpers: ``${images:DIR}``, ``${live_steps:...}``, ``${share:T,a,b}`` (T*a//b)."""
+    """Config helpers: ``${images:DIR}``, ``${vector_images:DIR}`` (those with an SVG source), ``${live_steps:...}``, ``${share:T,a,b}`` (T*a//b)."""
     from omegaconf import OmegaConf
 
     for name, function in {
         "images": _images_in,
+        "vector_images": lambda folder: _images_in(folder, with_source=True),
         "live_steps": _live_steps,
         "share": lambda total, a, b: int(total) * int(a) // int(b),
         "rest_of_share": lambda total, a, b: int(total) - int(total) * int(a) // int(b),

@@ -6,6 +6,12 @@
   the share of the paths interacting with it (more than ``vec_touch`` of the path's area
   inside it, so that anti-aliased edge slivers do not count) that lie more than
   ``vec_inside`` of their area inside it; VeC is the mean over the masks, in [0, 1];
+- ``lod_mse``: the MSE of the SVG drawn with only its first 25 % and 50 % of paths in
+  document order (what hiding the front layers shows), and of its structure paths alone
+  (null for a scene with no visual paths);
+- with true objects as the reference (``evaluation/segmenter=svg``): VeC over every object
+  of at least ``vec_min_share`` of the canvas instead of ``vec_masks`` random ones, and
+  object selection (``selection_figures``);
 - path, layer and contour counts and the SVG's size in bytes;
 - LPIPS (VGG) and CLIP similarity only where their weights are on this machine; otherwise
   ``null`` with the reason.
@@ -42,6 +48,97 @@ def vector_compactness(path_masks: np.ndarray, masks: np.ndarray, inside: float 
         within = shared[touching] > inside * areas[touching]
         scores.append(float(within.mean()))
     return scores
+
+
+def mse(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.mean((np.asarray(a, np.float64) - np.asarray(b, np.float64)) ** 2))
+
+
+def lod_renders(scene, background, rule: str, shares=(0.25, 0.5)) -> dict[str, np.ndarray]:
+    """Renders (H, W, 3) in [0, 1] of the scene cut to its first ``shares`` of paths
+    (document order, at least one path), ``first_25`` ..., and of its structure paths alone,
+    ``structure`` (left out for a scene with no visual path: nothing to tell apart)."""
+    import torch
+
+    from vector.raster import render_scene
+
+    renders = {}
+    with torch.no_grad():
+        for share in shares:
+            count = max(1, round(share * len(scene)))
+            renders[f"first_{round(share * 100)}"] = render_scene(scene, background, rule, scene.paths[:count]).numpy()
+        structure = [p for p in scene.paths if p.role == "structure"]
+        if len(structure) < len(scene):
+            renders["structure"] = render_scene(scene, background, rule, structure).numpy()
+    return renders
+
+
+def lod_figures(renders: dict[str, np.ndarray], target: np.ndarray) -> dict:
+    """``lod_mse_25`` ... and ``structure_mse`` (None without a structure render) of ``lod_renders``."""
+    figures = {f"lod_mse_{name.split('_')[1]}": round(mse(image, target), 6)
+               for name, image in renders.items() if name.startswith("first_")}
+    figures["structure_mse"] = round(mse(renders["structure"], target), 6) if "structure" in renders else None
+    return figures
+
+
+def click_point(visible: np.ndarray) -> tuple[float, float] | None:
+    """The most interior pixel of a mask (maximum of its distance transform, the canvas
+    border counting as outside), as (x, y) at the pixel's centre; None for an empty mask."""
+    from scipy import ndimage
+
+    if not visible.any():
+        return None
+    distance = ndimage.distance_transform_edt(np.pad(visible, 1))[1:-1, 1:-1]
+    row, column = np.unravel_index(int(np.argmax(distance)), distance.shape)
+    return column + 0.5, row + 0.5
+
+
+def selection_figures(scene, objects: np.ndarray, visible: np.ndarray, background, rule: str,
+                      min_share: float = 0.02) -> dict:
+    """How well one click selects each true object (``objects`` / ``visible``: boolean
+    (M, H, W), full and visible shapes) of at least ``min_share`` of the canvas.
+
+    A click at the object's most interior visible pixel selects what ``edit.py select``
+    does there. ``edit_iou``: IoU of the pixels that change when the selected paths are
+    painted opaque in a colour of their own with the object's visible pixels;
+    ``select_iou`` / ``select_precision``: the union of the selected paths' coverage
+    against the object's full shape. Means over the objects, with the per-object values.
+    """
+    import torch
+
+    from vector.edit import object_at
+    from vector.raster import render_scene, scene_masks
+
+    masks = scene_masks(scene, rule)
+    rows = []
+    for index, (full, seen) in enumerate(zip(objects, visible)):
+        point = click_point(seen) if full.sum() >= min_share * full.size else None
+        if point is None:
+            continue
+        chosen = object_at(scene, *point, masks=masks) if len(scene) else []
+        union = masks[chosen].any(0) if chosen else np.zeros_like(full)
+        # Two renders with the selection in black and in white: a pixel changes when the
+        # selection shows there, whatever colour it had before.
+        painted = []
+        for value in (0.0, 1.0):
+            edited = scene.clone()
+            for k in chosen:
+                edited.paths[k].fill = torch.tensor([value, value, value, 1.0])
+            with torch.no_grad():
+                painted.append(render_scene(edited, background, rule).numpy())
+        changed = np.abs(painted[1] - painted[0]).max(-1) >= 0.5
+
+        def iou(a, b):
+            union_ab = (a | b).sum()
+            return float((a & b).sum() / union_ab) if union_ab else 0.0
+
+        rows.append({"object": index, "at": [round(float(point[0]), 1), round(float(point[1]), 1)], "paths": len(chosen),
+                     "edit_iou": round(iou(changed, seen), 4), "select_iou": round(iou(union, full), 4),
+                     "select_precision": round(float((union & full).sum() / union.sum()), 4) if union.any() else 0.0})
+    figures = {key: (round(float(np.mean([r[key] for r in rows])), 4) if rows else None)
+               for key in ("edit_iou", "select_iou", "select_precision")}
+    figures["selection"] = rows
+    return figures
 
 
 def lpips_unavailable() -> str | None:
@@ -93,7 +190,7 @@ def clip_similarity(result: np.ndarray, caption: str, model: str) -> float:
 
 
 class Evaluate(Stage):
-    VERSION = 1
+    VERSION = 2
     LIBRARIES = ("torch", "scikit-image", "numpy")
 
     def __init__(self, vec_masks: int = 4, vec_inside: float = 0.85, vec_touch: float = 0.05,
@@ -111,17 +208,29 @@ class Evaluate(Stage):
         from vector.svg import from_svg
 
         target, result = image["image"], export["final"]
-        scene, _, rule = from_svg(export["final.svg"])
+        scene, background, rule = from_svg(export["final.svg"])
+        background = background if background is not None else (1.0, 1.0, 1.0)
         figures: dict = dict(image_metrics(result, target))
         drawn = scene_masks(scene, rule)
         masks = load_masks(segmentation)
         eligible = [k for k, m in enumerate(masks) if m.sum() >= self.vec_min_share * m.size]
-        chosen = sorted(np.random.default_rng(self.seed).choice(eligible, min(self.vec_masks, len(eligible)), replace=False).tolist()) \
-            if eligible else []
+        true_objects = "visible" in segmentation
+        if true_objects:  # every true object counts, none is drawn at random
+            chosen = eligible
+        else:
+            chosen = sorted(np.random.default_rng(self.seed).choice(eligible, min(self.vec_masks, len(eligible)), replace=False).tolist()) \
+                if eligible else []
         scores = vector_compactness(drawn, masks[chosen], self.vec_inside, self.vec_touch) if chosen else []
         valid = [s for s in scores if s == s]
         figures["vec"] = round(float(np.mean(valid)), 4) if valid else None
         figures["vec_masks"] = [round(s, 4) if s == s else None for s in scores]
+        renders = lod_renders(scene, background, rule)
+        figures.update(lod_figures(renders, target))
+        # The renders travel as 8-bit images for the run folder's strip (report()).
+        figures.update({f"render_{name}": np.round(image * 255).astype(np.uint8) for name, image in renders.items()})
+        if true_objects:
+            visible = load_masks({"masks": segmentation["visible"], "canvas": segmentation["canvas"]})
+            figures.update(selection_figures(scene, masks, visible, background, rule, self.vec_min_share))
         figures["num_paths"] = len(scene)
         figures["num_layers"] = scene.num_layers
         figures["num_contours"] = sum(len(p.contours or [1]) for p in scene.paths)
@@ -134,4 +243,9 @@ class Evaluate(Stage):
         return figures
 
     def report(self, artifact: dict, run_dir: Path) -> dict:
-        return dict(artifact)
+        from stages.images import save_png
+
+        for key, value in artifact.items():
+            if key.startswith("render_"):
+                save_png(value.astype(np.float32) / 255.0, run_dir / "lod" / f"{key[len('render_'):]}.png")
+        return {key: value for key, value in artifact.items() if not key.startswith("render_")}

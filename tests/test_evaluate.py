@@ -67,6 +67,9 @@ def test_every_method_composes_and_instantiates(method, image_file):
 @pytest.mark.parametrize("experiment", EXPERIMENTS)
 def test_every_experiment_composes(experiment, tmp_path):
     Image.fromarray(blocks_image(16)).save(tmp_path / "a.png")
+    (tmp_path / "a.svg").write_text('<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 16 16"/>')
+    if experiment == "objects":  # it takes only the images that have an SVG source beside them
+        Image.fromarray(blocks_image(16)).save(tmp_path / "b.png")
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         cfg = compose(config_name="config", overrides=[f"+experiment={experiment}", f"dataset={tmp_path}"],
                       return_hydra_config=True)

@@ -28,6 +28,17 @@ def path_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None, r
     return -1
 
 
+def object_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None, inside: float = INSIDE) -> list[int]:
+    """The object under pixel (x, y): anchored at the front-most structure path there, or
+    at the front-most path of any role for scenes without structure paths (other tools'
+    SVGs); [] where no path covers the point."""
+    masks = scene_masks(scene) if masks is None else masks
+    index = path_at(scene, x, y, masks=masks)
+    if index < 0:
+        index = path_at(scene, x, y, masks=masks, role=None)
+    return select_object(scene, index, inside, masks) if index >= 0 else []
+
+
 def select_object(scene: Scene, anchor: int, inside: float = INSIDE, masks: np.ndarray | None = None) -> list[int]:
     """Indices of the object anchored at path ``anchor``: it and every path in front of it
     lying at least ``inside`` of its area within the anchor's coverage."""

@@ -1,0 +1,139 @@
+"""Ground-truth objects read from a vector source, as reference masks for the evaluation.
+
+An image rendered from an SVG (an emoji, a clipart drawing) knows its objects: each
+top-level element of the source (descending through a group that is the only drawn
+element, as Inkscape's single layer is) is one object. Each is rasterised alone on the
+canvas, with every ancestor's transform and style kept, by resvg.
+
+Output artifact, the layout of ``stages.segment`` plus what only true objects have:
+``masks`` (bit-packed bool (M, H, W), the objects' full shapes, hidden parts included, in
+document order: later objects are drawn in front), ``visible`` (the same, less what later
+objects cover), ``mask_level`` (zeros), ``canvas`` [W, H].
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import io
+import logging
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+from pipeline import Stage, UserError
+from stages.masks import pack
+
+log = logging.getLogger(__name__)
+
+DRAWN = {"path", "rect", "circle", "ellipse", "line", "polyline", "polygon", "g", "use", "image", "text", "a", "switch"}
+MARK = "data-layervec-object"
+
+
+def _local(tag) -> str:
+    return tag.rsplit("}", 1)[-1] if isinstance(tag, str) else ""
+
+
+def _drawn_children(element) -> list:
+    return [child for child in element if _local(child.tag) in DRAWN]
+
+
+def object_elements(root) -> list:
+    """The elements of a parsed SVG that are its objects, in document order."""
+    objects = _drawn_children(root)
+    while len(objects) == 1 and _local(objects[0].tag) == "g" and _drawn_children(objects[0]):
+        objects = _drawn_children(objects[0])
+    return objects
+
+
+def source_beside(image_path: str | Path) -> Path:
+    """The SVG source of an image: the file of the same name with the suffix ``.svg``."""
+    return Path(image_path).with_suffix(".svg")
+
+
+def rasterise_alpha(svg_text: str) -> np.ndarray:
+    """Alpha channel in [0, 1] (H, W) of an SVG rendered at its own width and height."""
+    import resvg_py
+    from PIL import Image
+
+    png = resvg_py.svg_to_bytes(svg_string=svg_text)
+    with Image.open(io.BytesIO(bytes(png))) as image:
+        return np.asarray(image.convert("RGBA"), dtype=np.float32)[..., 3] / 255.0
+
+
+def object_masks(svg_text: str, width: int, height: int) -> np.ndarray:
+    """Boolean (M, height, width) masks of the objects of ``svg_text`` stretched onto the
+    canvas (its viewBox mapped onto width x height); a pixel belongs to an object where
+    that object alone covers at least half of it."""
+    root = ET.fromstring(svg_text)
+    objects = object_elements(root)
+    if not objects:
+        raise UserError("the source SVG has no drawn element to take as an object")
+    for index, element in enumerate(objects):
+        element.set(MARK, str(index))
+    root.set("width", str(width))
+    root.set("height", str(height))
+    root.set("preserveAspectRatio", "none")
+    if "viewBox" not in root.attrib:
+        raise UserError("the source SVG has no viewBox; its objects cannot be placed on the canvas")
+    masks = []
+    for index in range(len(objects)):
+        alone = copy.deepcopy(root)
+        parents = {child: parent for parent in alone.iter() for child in parent}
+        for element in [e for e in alone.iter() if e.get(MARK) not in (None, str(index))]:
+            parents[element].remove(element)
+        masks.append(rasterise_alpha(ET.tostring(alone, encoding="unicode")) >= 0.5)
+    return np.stack(masks)
+
+
+def visible_parts(masks: np.ndarray) -> np.ndarray:
+    """Each mask less the union of the masks after it (drawn in front)."""
+    visible = masks.copy()
+    covered = np.zeros(masks.shape[1:], bool)
+    for index in range(len(masks) - 1, -1, -1):
+        visible[index] &= ~covered
+        covered |= masks[index]
+    return visible
+
+
+class SvgObjects(Stage):
+    """The objects of ``source`` (an SVG file; null: the ``.svg`` beside ``image``, the
+    input's path) as reference masks on the loaded canvas."""
+
+    VERSION = 1
+    LIBRARIES = ("resvg-py", "numpy")
+    UNKEYED = ("source", "image")  # the SVG's content enters the key, not where it lies
+
+    def __init__(self, source: str | None = None, image: str | None = None):
+        if source is None and image is None:
+            raise UserError("evaluation/segmenter=svg needs evaluation.segmenter.source=PATH (or an input image "
+                            "with an .svg of the same name beside it)")
+        path = Path(source) if source is not None else source_beside(image)
+        if not path.is_file():
+            raise UserError(f"no SVG source at {str(path)!r}: pass evaluation.segmenter.source=PATH, or use "
+                            "evaluation/segmenter=coarse for images without one")
+        self.path = path
+        self.text = path.read_text(encoding="utf-8", errors="replace")
+        try:
+            ET.fromstring(self.text)
+        except ET.ParseError as error:
+            raise UserError(f"the SVG source {str(path)!r} is not valid XML ({error})") from None
+        self.source, self.image = source, image
+
+    def fingerprint(self) -> str:
+        return hashlib.sha256(self.text.encode("utf-8")).hexdigest()
+
+    def run(self, image: dict) -> dict:
+        height, width = image["image"].shape[:2]
+        try:
+            masks = object_masks(self.text, width, height)
+        except ValueError as error:  # resvg refuses the document
+            raise UserError(f"the SVG source {str(self.path)!r} cannot be rendered ({error})") from None
+        union = masks.any(0)
+        if not union.any():
+            log.warning("the objects of %s cover no pixel of the canvas", self.path)
+        return {"masks": pack(masks), "visible": pack(visible_parts(masks)),
+                "mask_level": np.zeros(len(masks), np.int64), "canvas": [width, height]}
+
+    def report(self, artifact: dict, run_dir: Path) -> dict:
+        return {"num_objects": int(len(artifact["mask_level"]))}
