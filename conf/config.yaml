@@ -38,6 +38,8 @@ init_paths:
   structure_fraction: 0.125 # share of num_paths the structure layers may use (the paper: at most 0.5; the release: 0.4)
   epsilon: 2.0              # Douglas-Peucker tolerance, px at 512 (the release: 5)
   bridge_width: 3.0         # width of the lines joining a mask's pieces, px at 512
+  outline: polygon          # polygon: Douglas-Peucker, straight segments (the paper) | curves: fitted cubics, corners kept
+  fit_tolerance: 1.0        # curves: largest distance of the outline from the mask's boundary, px at 512
 
 structure:
   _target_: stages.structure.StructureOptimizer
@@ -66,6 +68,8 @@ visual:
   min_region_area: 4.0      # smallest error region that gets a path, px at 512
   epsilon: ${init_paths.epsilon}
   bridge_width: ${init_paths.bridge_width}
+  outline: ${init_paths.outline}
+  fit_tolerance: ${init_paths.fit_tolerance}
   insert_cover: 0.7         # a region covering this share of a structure path ...
   insert_area_ratio: 1.1    # ... and larger than this times its area goes behind it
   remove_threshold: 7.0     # render change (sum |diff| at 512 x 512) below which a path is removed

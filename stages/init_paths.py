@@ -1,9 +1,11 @@
 """Step 4: one closed path per structure mask, by tracing and Douglas-Peucker.
 
 The structure budget ``structure_fraction * num_paths`` picks the background and the
-largest layered masks (``stages.layer_masks.select_structure``). Each mask's outline (pieces bridged, holes slit open) is simplified with tolerance
-``epsilon`` (pixels at 512 px, scaled to the canvas); every polygon edge becomes a straight
-cubic segment; the fill is the input's mean colour inside the mask, opaque. Output
+largest layered masks (``stages.layer_masks.select_structure``). Each mask's outline
+(pieces bridged, holes slit open) is, with ``outline: polygon`` (the paper's), simplified
+with tolerance ``epsilon`` (pixels at 512 px, scaled to the canvas), every polygon edge a
+straight cubic segment; with ``outline: curves``, fitted by cubics within
+``fit_tolerance`` (px at 512) with its corners kept; the fill is the input's mean colour inside the mask, opaque. Output
 artifact: the scene (``scene_*`` arrays, see ``vector.scene``); a path's id is the index
 of its mask in the layered masks.
 """
@@ -28,18 +30,39 @@ def mean_colour(image: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return image[mask].mean(0) if mask.any() else image.reshape(-1, 3).mean(0)
 
 
-def trace_path(mask: np.ndarray, epsilon: float, bridge_width: float) -> torch.Tensor:
-    """The (3V, 2) cubic points of a mask's Douglas-Peucker outline, pixels."""
+OUTLINES = ("polygon", "curves")
+
+
+def trace_path(mask: np.ndarray, epsilon: float, bridge_width: float, outline: str = "polygon",
+               tolerance: float = 0.5) -> torch.Tensor:
+    """The (3S, 2) cubic points of a mask's outline, pixels: ``polygon``, the Douglas-Peucker
+    polygon (tolerance ``epsilon``) with straight segments (the paper's); ``curves``, cubics
+    fitted within ``tolerance`` with the corners kept (``vector.fitting``)."""
+    width = max(1, int(round(bridge_width)))
+    if outline == "curves":
+        from vector.fitting import mask_to_curves
+
+        return mask_to_curves(mask, tolerance, width)
     from vector.geometry import mask_to_polygon, polygon_to_points
 
-    return polygon_to_points(mask_to_polygon(mask, epsilon, max(1, int(round(bridge_width)))))
+    return polygon_to_points(mask_to_polygon(mask, epsilon, width))
+
+
+def check_outline(outline: str, tolerance: float, node: str) -> None:
+    if outline not in OUTLINES:
+        raise UserError(f"{node}.outline must be one of {', '.join(OUTLINES)}, got {outline!r}")
+    if tolerance <= 0:
+        raise UserError(f"{node}.fit_tolerance must be > 0 (pixels at 512 px), got {tolerance!r}")
 
 
 class DouglasPeuckerInit(Stage):
     VERSION = 1
     LIBRARIES = ("numpy", "opencv-contrib-python-headless", "scipy")
 
-    def __init__(self, num_paths: int, structure_fraction: float = 0.5, epsilon: float = 5.0, bridge_width: float = 3.0):
+    def __init__(self, num_paths: int, structure_fraction: float = 0.5, epsilon: float = 5.0, bridge_width: float = 3.0,
+                 outline: str = "polygon", fit_tolerance: float = 1.0):
+        check_outline(outline, fit_tolerance, "init_paths")
+        self.outline, self.fit_tolerance = outline, float(fit_tolerance)
         if not 0 < structure_fraction <= 1:
             raise UserError(f"init_paths.structure_fraction must be in (0, 1], got {structure_fraction!r}")
         if epsilon <= 0 or bridge_width <= 0:
@@ -57,7 +80,8 @@ class DouglasPeuckerInit(Stage):
         indices, layer_of = select_structure(layers, self.budget)
         scene = Scene(width, height)
         for index, layer in zip(indices, layer_of):
-            points = trace_path(masks[index], self.epsilon * scale, self.bridge_width * scale)
+            points = trace_path(masks[index], self.epsilon * scale, self.bridge_width * scale, self.outline,
+                                self.fit_tolerance * scale)
             path = scene.append(points, mean_colour(picture, masks[index]), layer=int(layer), role="structure")
             path.id = int(index)
         return scene.to_arrays()

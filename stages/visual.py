@@ -43,7 +43,7 @@ from tqdm import tqdm
 
 from pipeline import Stage, UserError
 from stages.images import REFERENCE_SIZE, length_scale
-from stages.init_paths import trace_path
+from stages.init_paths import check_outline, trace_path
 
 # torch and the vector core are imported where they are used: a fully cached run never needs them.
 if TYPE_CHECKING:
@@ -116,7 +116,9 @@ class VisualRefinement(Stage):
                  lr_colours: float = 0.01, betas=(0.9, 0.9), eps: float = 1e-6, background=(1.0, 1.0, 1.0),
                  schedule=None, cleanup: bool = True, init_shape: str = "trace", init_radius: float | None = None,
                  udf_distance: float | None = None, xing_weight: float = 0.0, contain_weight: float = 0.0,
-                 device: str = "cpu"):
+                 outline: str = "polygon", fit_tolerance: float = 1.0, device: str = "cpu"):
+        check_outline(outline, fit_tolerance, "visual")
+        self.outline, self.fit_tolerance = outline, float(fit_tolerance)
         if rounds < 1 or not 0 < add_fraction <= 1 or bins < 1:
             raise UserError("visual.rounds and visual.bins must be >= 1, visual.add_fraction in (0, 1]")
         if iterations < 0 or cleanup_iterations < 0:
@@ -182,12 +184,17 @@ class VisualRefinement(Stage):
                 structure = [k + (k >= host) for k in structure]
         return len(regions)
 
+    def trace(self, region: np.ndarray):
+        """The outline of a region, as the structure paths are traced (``init_paths``)."""
+        return trace_path(region, self.epsilon * self._scale, self.bridge_width * self._scale, self.outline,
+                          self.fit_tolerance * self._scale)
+
     def new_path(self, region: np.ndarray):
         """A path for an error region: its traced outline, or (LIVE) a circle: of the region's
         area at its centroid, or of ``init_radius`` at the region's pixel nearest its centroid
         (LIVE's rule, which keeps the centre inside a region that is not convex)."""
         if self.init_shape == "trace":
-            return trace_path(region, self.epsilon * self._scale, self.bridge_width * self._scale)
+            return self.trace(region)
         from vector.geometry import circle_points
 
         rows, cols = np.nonzero(region)
@@ -339,7 +346,7 @@ class VisualRefinement(Stage):
                 continue
             used |= {a, b}
             union = masks[a] | masks[b]
-            merged.append((trace_path(union, self.epsilon * self._scale, self.bridge_width * self._scale),
+            merged.append((self.trace(union),
                            (fills[a] + fills[b]) / 2.0))
         gone = {candidates[k] for k in used}
         scene.paths = [p for k, p in enumerate(scene.paths) if k not in gone]
