@@ -31,6 +31,8 @@ layer_masks:
   duplicate_iou: 0.7        # IoU above which a mask duplicates one already placed
   swallow_fraction: 0.5     # share of a smaller placed mask that a larger one may not cover
   inside_fraction: 0.5      # share of a mask inside a larger one that sends it a layer forward
+  plain_background: null    # RGB distance: masks mostly inside the plain background are not drawn in front (null = off)
+  background_share: 0.8     # ... "mostly": this share of the mask
 
 init_paths:
   _target_: stages.init_paths.DouglasPeuckerInit

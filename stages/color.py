@@ -77,15 +77,18 @@ class ColourFit(Stage):
 class DominantColour(ColourFit):
     """``min_visible``: when less than this share of a path's pixels is visible, its colour
     comes from all its pixels (a few leftover slivers say little about a large shape;
-    0 gives the paper's rule exactly)."""
+    0 gives the paper's rule exactly). ``plain_background`` (an RGB tolerance, null = off):
+    the full-canvas background path takes the colour of the image's plain background
+    (``stages.images.plain_background``) when it has one."""
 
-    VERSION = 2
+    VERSION = 3
 
-    def __init__(self, k: int = 80, seed: int = 0, min_visible: float = 0.25):
+    def __init__(self, k: int = 80, seed: int = 0, min_visible: float = 0.25, plain_background: float | None = None):
         super().__init__(k, seed)
         if not 0 <= min_visible <= 1:
             raise UserError(f"color.min_visible must be in [0, 1], got {min_visible!r}")
         self.min_visible = float(min_visible)
+        self.plain_background = None if plain_background is None else float(plain_background)
 
     def fit(self, scene, image, quantised, labels, palette):
         import torch
@@ -93,11 +96,18 @@ class DominantColour(ColourFit):
         from vector.raster import scene_masks
 
         drawn = scene_masks(scene)
+        plain = np.zeros(drawn.shape[1:], bool)
+        if self.plain_background is not None:
+            from stages.images import plain_background
+
+            plain = plain_background(image, self.plain_background)
         covered_in_front = np.zeros(drawn.shape[1:], bool)
         for k in range(len(scene) - 1, -1, -1):
             visible = drawn[k] & ~covered_in_front
             enough = visible.any() and visible.sum() >= self.min_visible * drawn[k].sum()
             region = visible if enough else drawn[k]
+            if k == 0 and plain.any() and drawn[0].all():
+                region = plain  # the full-canvas background path takes the plain background's colour
             if region.any():
                 counts = np.bincount(labels[region], minlength=len(palette))
                 colour = palette[int(np.argmax(counts))]

@@ -25,3 +25,22 @@ def total_variation(image: np.ndarray) -> float:
     """Mean absolute difference between neighbouring pixels (all channels)."""
     image = np.asarray(image, dtype=np.float64)
     return float(np.abs(np.diff(image, axis=0)).mean() + np.abs(np.diff(image, axis=1)).mean())
+
+
+def plain_background(image: np.ndarray, tolerance: float, min_border_share: float = 0.5) -> np.ndarray:
+    """The plain background of an (H, W, 3) image in [0, 1], boolean (H, W): the pixels
+    4-connected to the canvas border through pixels within ``tolerance`` (RGB distance) of
+    the border's commonest colour. Empty when that colour holds less than
+    ``min_border_share`` of the border pixels (a photo whose objects run off the edges)."""
+    from scipy import ndimage
+
+    frame = np.concatenate([image[0], image[-1], image[1:-1, 0], image[1:-1, -1]])
+    codes = np.round(frame * 31).astype(np.int64) @ np.array([1024, 32, 1])  # 5 bits a channel
+    values, counts = np.unique(codes, return_counts=True)
+    common = frame[codes == values[int(np.argmax(counts))]].mean(0)
+    close = np.linalg.norm(image - common, axis=-1) <= tolerance
+    if close[0].sum() + close[-1].sum() + close[1:-1, 0].sum() + close[1:-1, -1].sum() < min_border_share * len(frame):
+        return np.zeros(image.shape[:2], bool)
+    labels, _ = ndimage.label(close)
+    border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    return np.isin(labels, border[border > 0])

@@ -11,6 +11,11 @@ each mask M of a layer, with I = |U and M|:
   one in front if this was the front one);
 - no rule fired for any M of the layer: U joins it.
 
+With ``plain_background`` (an RGB tolerance; null = off), masks lying at least
+``background_share`` inside the image's plain background (``stages.images.plain_background``:
+the border's colour, connected to the border) are left out: the background path draws it,
+and it is not drawn again in front of the objects.
+
 All placed masks are kept here; ``select_structure`` (used by the path initialisation)
 applies the structure budget, so that a sweep over ``num_paths`` reuses this stage.
 Output artifact: ``masks`` (bit-packed, back to front), ``mask_layer``, ``mask_level``,
@@ -33,17 +38,22 @@ BACKGROUND_LEVEL = -1
 
 
 class LayerMasks(Stage):
-    VERSION = 1
+    VERSION = 2
     LIBRARIES = ("numpy",)
 
-    def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5):
+    def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5,
+                 plain_background: float | None = None, background_share: float = 0.8):
+        if plain_background is not None and plain_background <= 0:
+            raise UserError(f"layer_masks.plain_background must be > 0 (an RGB distance) or null, got {plain_background!r}")
+        self.plain_background = None if plain_background is None else float(plain_background)
         for name, value in (("duplicate_iou", duplicate_iou), ("swallow_fraction", swallow_fraction),
-                            ("inside_fraction", inside_fraction)):
+                            ("inside_fraction", inside_fraction), ("background_share", background_share)):
             if not 0 < value <= 1:
                 raise UserError(f"layer_masks.{name} must be in (0, 1], got {value!r}")
         self.duplicate_iou = float(duplicate_iou)
         self.swallow_fraction = float(swallow_fraction)
         self.inside_fraction = float(inside_fraction)
+        self.background_share = float(background_share)
 
     def place(self, candidate: BoxedMask, layers: list[list[BoxedMask]]) -> int | None:
         """The layer ``candidate`` joins (``len(layers)`` = a new front layer), or None to drop it."""
@@ -66,16 +76,21 @@ class LayerMasks(Stage):
             layer += 1
         return layer
 
-    def run(self, masks: dict) -> dict:
+    def run(self, masks: dict, image: dict | None = None) -> dict:
         stack = load_masks(masks)
         levels = masks["mask_level"]
         height, width = stack.shape[1:]
+        plain = np.zeros((height, width), bool)
+        if self.plain_background is not None and image is not None:
+            from stages.images import plain_background
+
+            plain = plain_background(image["image"], self.plain_background)
         background = BoxedMask.of(np.ones((height, width), bool))
         layers: list[list[BoxedMask]] = [[background]]
         members: list[list[int]] = [[-1]]
         for index in range(len(stack)):
             candidate = BoxedMask.of(stack[index])
-            if candidate.area == 0:
+            if candidate.area == 0 or np.count_nonzero(stack[index] & plain) >= self.background_share * candidate.area:
                 continue
             layer = self.place(candidate, layers)
             if layer is None:

@@ -177,6 +177,46 @@ def merge_regions(labels: np.ndarray, image: np.ndarray, thresholds: list[float]
     return results
 
 
+def absorb_regions(labels: np.ndarray, min_radius: float, min_area: float) -> np.ndarray:
+    """The label image with every region thinner than ``min_radius`` px (the radius of the
+    largest disc inside it) or smaller than ``min_area`` px given to its neighbours: each
+    of its pixels takes the label of the nearest pixel of a region that stays. A vein
+    across a wing goes, and the wing's two sides touch; a face's eyes go into the face.
+    The largest region always stays."""
+    from scipy import ndimage
+
+    labels = np.unique(labels, return_inverse=True)[1].reshape(labels.shape)
+    count = int(labels.max()) + 1
+    areas = np.bincount(labels.ravel(), minlength=count)
+    edge = np.zeros(labels.shape, bool)  # pixels with a 4-neighbour of another region
+    edge[:-1] |= labels[:-1] != labels[1:]
+    edge[1:] |= labels[1:] != labels[:-1]
+    edge[:, :-1] |= labels[:, :-1] != labels[:, 1:]
+    edge[:, 1:] |= labels[:, 1:] != labels[:, :-1]
+    depth = ndimage.distance_transform_edt(~edge) + 0.5  # an edge pixel is half a pixel deep
+    radius = np.asarray(ndimage.maximum(depth, labels, np.arange(count)), dtype=np.float64)
+    gone = (radius < min_radius) | (areas < min_area)
+    gone[int(np.argmax(areas))] = False
+    removed = gone[labels]
+    if not removed.any():
+        return labels
+    nearest = ndimage.distance_transform_edt(removed, return_distances=False, return_indices=True)
+    return labels[nearest[0], nearest[1]]
+
+
+class FlatSegmenter(Segmenter):
+    """Regions of one flat colour: every 8-connected piece of pixels of exactly the same
+    colour (in 8-bit steps) is a mask. Made for levels painted region by region
+    (``simplifier=regions``), where a region and its colour are the same thing."""
+
+    VERSION = 1
+
+    def segment(self, image):
+        codes = np.round(np.asarray(image, np.float64) * 255).astype(np.int64)
+        key = (codes[..., 0] * 256 + codes[..., 1]) * 256 + codes[..., 2]
+        return [np.unique(key, return_inverse=True)[1].reshape(key.shape)]
+
+
 def load_masks(artifact: dict) -> np.ndarray:
     """The boolean (M, H, W) masks of a segment or layer_masks artifact."""
     width, height = artifact["canvas"]

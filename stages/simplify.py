@@ -137,6 +137,54 @@ class L0Simplifier(Simplifier):
         return [cv2.ximgproc.l0Smooth(tile.copy(), None, lam, self.kappa)[:height, :width] for lam in self.lambdas]
 
 
+class RegionSimplifier(Simplifier):
+    """A region scale-space: level 1 is a fine Felzenszwalb partition of the input (``scale``,
+    ``min_size``: areas in px at 512), each region painted with the input's mean colour
+    under it. Every next level takes the previous level's regions, gives away each region
+    thinner than ``radii[k]`` (px at 512) or smaller than ``areas[k]`` (px at 512) to its
+    neighbours (``stages.segment.absorb_regions``), then merges neighbours whose mean
+    colours lie within ``colour_distance[k]`` (RGB distance, [0, 1]) on their adjacency
+    graph. So levels nest: an eye goes into its face, a vein into its wing, and the coarse
+    levels hold whole objects, as the paper's SDS levels do. ``radii``, ``areas`` and
+    ``colour_distance`` list the levels after the first (L2, L3, L4 by default).
+    """
+
+    VERSION = 1
+    LIBRARIES = Simplifier.LIBRARIES + ("scipy",)
+
+    def __init__(self, scale: float = 300.0, sigma: float = 0.8, min_size: float = 30.0,
+                 radii=(3.0, 6.0, 12.0), areas=(200.0, 1000.0, 4000.0), colour_distance=(0.06, 0.1, 0.16)):
+        if scale <= 0 or sigma < 0 or min_size < 0:
+            raise UserError("simplifier.scale must be > 0, sigma and min_size >= 0")
+        self.radii = [float(v) for v in radii]
+        self.areas = [float(v) for v in areas]
+        self.colour_distance = [float(v) for v in colour_distance]
+        if not self.radii or not len(self.radii) == len(self.areas) == len(self.colour_distance) \
+                or min(self.radii + self.areas + self.colour_distance) < 0:
+            raise UserError("simplifier.radii, areas and colour_distance must be lists of the same length, "
+                            "with values >= 0")
+        self.scale, self.sigma, self.min_size = float(scale), float(sigma), float(min_size)
+
+    def partitions(self, image: np.ndarray) -> list[np.ndarray]:
+        """The label images (H, W) of levels 1.. , each a coarsening of the one before."""
+        from skimage.segmentation import felzenszwalb
+
+        from stages.segment import absorb_regions, merge_regions
+
+        factor = length_scale(image)
+        labels = felzenszwalb(image, scale=self.scale * factor ** 2, sigma=self.sigma * factor,
+                              min_size=max(1, int(round(self.min_size * factor ** 2))), channel_axis=-1)
+        result = [labels]
+        for radius, area, distance in zip(self.radii, self.areas, self.colour_distance):
+            labels = absorb_regions(labels, radius * factor, area * factor ** 2)
+            labels = merge_regions(labels, image, [distance])[0]
+            result.append(labels)
+        return result
+
+    def simplify(self, image):
+        return [mean_colour_fill(image, labels) for labels in self.partitions(image)]
+
+
 def mean_colour_fill(image: np.ndarray, labels: np.ndarray) -> np.ndarray:
     """Replace every labelled region of ``image`` by its mean colour."""
     flat = labels.reshape(-1)

@@ -4,7 +4,7 @@ stages:
   load: {config: load}
   simplify: {config: simplifier, inputs: {image: load}}
   segment: {config: segmenter, inputs: {levels: simplify}}
-  layer_masks: {config: layer_masks, inputs: {masks: segment}}
+  layer_masks: {config: layer_masks, inputs: {masks: segment, image: load}}
   init_paths: {config: init_paths, inputs: {layers: layer_masks, image: load}}
   structure: {config: structure, inputs: {scene: init_paths, layers: layer_masks, image: load}}
   color: {config: color, inputs: {scene: structure, image: load}}

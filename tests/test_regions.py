@@ -1,0 +1,120 @@
+"""Object-level masks without weights: the region scale-space, flat segments, the plain
+background left to the background path."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from stages.color import DominantColour
+from stages.images import plain_background
+from stages.layer_masks import LayerMasks
+from stages.masks import pack
+from stages.segment import FlatSegmenter, absorb_regions, load_masks
+from stages.simplify import RegionSimplifier
+from vector.geometry import polygon_to_points
+from vector.scene import Scene
+
+SIZE = 128
+yy, xx = np.mgrid[:SIZE, :SIZE]
+
+
+def disc(cy, cx, r):
+    return (yy + 0.5 - cy) ** 2 + (xx + 0.5 - cx) ** 2 < r * r
+
+
+def face_image() -> np.ndarray:
+    """A face on white: a large yellow disc with two dark eyes and a mouth bar, and a blue
+    wing split in two by a thin dark vein."""
+    image = np.ones((SIZE, SIZE, 3), np.float32)
+    image[disc(50, 50, 36)] = (0.95, 0.8, 0.2)
+    image[disc(40, 36, 5) | disc(40, 64, 5)] = (0.15, 0.1, 0.1)
+    image[(yy >= 62) & (yy < 66) & (xx >= 36) & (xx < 64)] = (0.6, 0.2, 0.1)
+    wing = (yy >= 96) & (yy < 124) & (xx >= 20) & (xx < 110)
+    image[wing] = (0.3, 0.6, 0.95)
+    image[wing & (np.abs(xx - 64) <= 1)] = (0.1, 0.2, 0.4)
+    return image
+
+
+def test_absorbing_gives_thin_and_small_regions_to_their_neighbours():
+    labels = np.zeros((40, 40), np.int64)
+    labels[:, 20:] = 1
+    labels[:, 19:21] = 2          # a vein two pixels wide between 0 and 1
+    labels[5:9, 5:9] = 3          # a small square inside 0
+    out = absorb_regions(labels, min_radius=2.0, min_area=20)
+    assert len(np.unique(out)) == 2
+    assert len(np.unique(out[5:9, 5:9])) == 1 and out[6, 6] == out[0, 0]   # the square went into its surround
+    assert out[20, 19] == out[20, 0] and out[20, 20] == out[20, 39]        # the vein split between its sides
+    np.testing.assert_array_equal(absorb_regions(labels, 0.0, 0.0) == 2, labels == 2)  # nothing to absorb
+
+
+def test_region_levels_nest_and_the_coarsest_holds_whole_objects():
+    image = face_image()
+    simplifier = RegionSimplifier()
+    partitions = simplifier.partitions(image)
+    for fine, coarse in zip(partitions, partitions[1:]):
+        # A fine region lies in one coarse region, but for what an absorbed region gives to
+        # each of its neighbours: nearly every pixel is in its region's main coarse region.
+        pairs, counts = np.unique(np.stack([fine.ravel(), coarse.ravel()]), axis=1, return_counts=True)
+        main = sum(counts[pairs[0] == region].max() for region in np.unique(pairs[0]))
+        assert main >= 0.97 * fine.size
+    top = partitions[-1]
+    face = disc(50, 50, 35)
+    assert len(np.unique(top[face])) == 1          # eyes and mouth went into the face
+    wing = (yy >= 97) & (yy < 123) & (xx >= 21) & (xx < 109)
+    assert len(np.unique(top[wing])) == 1          # the vein went, the two halves are one wing
+    assert len(np.unique(partitions[0][disc(40, 36, 3)])) == 1 and partitions[0][40, 36] != partitions[0][50, 50]
+    levels = simplifier.run(image={"image": image})["levels"]
+    assert levels.shape == (5,) + image.shape      # L0, the fine partition and three coarser levels
+    masks = FlatSegmenter(min_area=100).run(levels={"levels": levels})
+    stack = load_masks(masks)
+    whole = disc(50, 50, 36)
+    best = max(((m & whole).sum() / (m | whole).sum()) for m in stack)
+    assert best > 0.95                              # one mask is the whole face
+
+
+def test_flat_segments_are_the_pieces_of_one_colour():
+    image = np.zeros((32, 32, 3), np.float32)
+    image[:, 16:] = 0.5
+    image[4:8, 4:8] = 0.5              # the same colour, elsewhere: another piece
+    masks = load_masks(FlatSegmenter(min_area=4).run(image={"image": image}))
+    assert sorted(int(m.sum()) for m in masks) == [16, 512, 512]   # holes filled: the left half is whole
+
+
+def test_plain_background_is_the_border_colour_connected_to_the_border():
+    image = face_image()
+    background = plain_background(image, 0.1)
+    assert background[0, 0] and background[-1, -1] and not background[50, 50] and not background[40, 36]
+    white_inside = image.copy()
+    ring = disc(50, 50, 20) & ~disc(50, 50, 14)
+    white_inside[disc(50, 50, 20)] = (0.2, 0.2, 0.2)
+    white_inside[disc(50, 50, 14)] = 1.0          # white, but enclosed: not background
+    assert not plain_background(white_inside, 0.1)[50, 50] and not ring[50, 50]
+    noisy = np.random.default_rng(0).random((SIZE, SIZE, 3)).astype(np.float32)
+    assert not plain_background(noisy, 0.1).any()  # no colour dominates the border
+
+
+def test_layering_leaves_the_background_to_the_background_path():
+    image = face_image()
+    face, white = disc(50, 50, 36), plain_background(image, 0.1)
+    segmented = {"masks": pack(np.stack([white, face])), "mask_level": np.zeros(2, np.int64), "canvas": [SIZE, SIZE]}
+    kept = load_masks(LayerMasks(plain_background=0.1).run(masks=segmented, image={"image": image}))
+    assert len(kept) == 2 and np.array_equal(kept[1], face)          # the full canvas, then the face
+    assert len(load_masks(LayerMasks().run(masks=segmented, image={"image": image}))) == 3  # off: white drawn again
+
+
+def test_background_path_takes_the_plain_background_colour():
+    # A purple object covers most of a white canvas; the background path shows only at
+    # a thin margin behind a second full-size path, so the visible rule would pick purple.
+    image = np.ones((64, 64, 3), np.float32)
+    image[6:58, 6:58] = (0.5, 0.2, 0.6)
+    scene = Scene(64, 64)
+    scene.append(polygon_to_points([[-1, -1], [65, -1], [65, 65], [-1, 65]]), [0, 0, 0, 1], layer=0)
+    scene.append(polygon_to_points([[2, 2], [62, 2], [62, 62], [2, 62]]), [0, 0, 0, 1], layer=1)
+    quantised = image
+    labels = (image[..., 0] < 0.9).astype(np.int64)
+    palette = np.array([[1.0, 1.0, 1.0], [0.5, 0.2, 0.6]])
+    DominantColour(plain_background=0.1).fit(scene, image, quantised, labels, palette)
+    assert torch.allclose(scene.paths[0].fill[:3], torch.ones(3))
+    DominantColour(plain_background=None, min_visible=0.5).fit(scene, image, quantised, labels, palette)
+    assert not torch.allclose(scene.paths[0].fill[:3], torch.ones(3))
