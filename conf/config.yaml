@@ -82,6 +82,8 @@ visual:
   betas: [0.9, 0.9]
   eps: 1.0e-6
   contain_weight: 0.0       # > 0: also penalise the share of each visual path outside its segment of the input (not in the paper)
+  contain_in: segment       # ... segment: the input's level-0 segments | structure: the structure paths' shapes
+  split_at_objects: false   # error regions stop at the structure paths' borders, so a new path starts inside one object
   background: ${canvas.background}
   device: ${device}
 

@@ -8,7 +8,7 @@
   ``vec_inside`` of their area inside it; VeC is the mean over the masks, in [0, 1];
 - ``lod_mse``: the MSE of the SVG drawn with only its first 25 % and 50 % of paths in
   document order (what hiding the front layers shows), and of its structure paths alone
-  (null for a scene with no visual paths);
+  (null for a scene of one role only, as the baselines' are);
 - with true objects as the reference (``evaluation/segmenter=svg``): VeC over every object
   of at least ``vec_min_share`` of the canvas instead of ``vec_masks`` random ones, and
   object selection (``selection_figures``);
@@ -57,7 +57,7 @@ def mse(a: np.ndarray, b: np.ndarray) -> float:
 def lod_renders(scene, background, rule: str, shares=(0.25, 0.5)) -> dict[str, np.ndarray]:
     """Renders (H, W, 3) in [0, 1] of the scene cut to its first ``shares`` of paths
     (document order, at least one path), ``first_25`` ..., and of its structure paths alone,
-    ``structure`` (left out for a scene with no visual path: nothing to tell apart)."""
+    ``structure`` (left out for a scene made of one role only: nothing to tell apart)."""
     import torch
 
     from vector.raster import render_scene
@@ -68,7 +68,7 @@ def lod_renders(scene, background, rule: str, shares=(0.25, 0.5)) -> dict[str, n
             count = max(1, round(share * len(scene)))
             renders[f"first_{round(share * 100)}"] = render_scene(scene, background, rule, scene.paths[:count]).numpy()
         structure = [p for p in scene.paths if p.role == "structure"]
-        if len(structure) < len(scene):
+        if 0 < len(structure) < len(scene):
             renders["structure"] = render_scene(scene, background, rule, structure).numpy()
     return renders
 

@@ -54,17 +54,22 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 
-def error_regions(error: np.ndarray, bins: int, count: int, min_area: float) -> list[np.ndarray]:
+def error_regions(error: np.ndarray, bins: int, count: int, min_area: float,
+                  owner: np.ndarray | None = None) -> list[np.ndarray]:
     """The ``count`` largest connected regions of equal error bin, as boolean masks.
 
     ``error`` (H, W) >= 0, zero where nothing needs fixing; bins are error quantiles of
-    the non-zero pixels; regions are 4-connected; ties keep the lower bin first.
+    the non-zero pixels; regions are 4-connected; ties keep the lower bin first. With
+    ``owner`` (H, W) int (which object each pixel shows), a region never crosses from one
+    owner to another, so each new path starts inside one object.
     """
     positive = error > 0
     if count <= 0 or not positive.any():
         return []
     edges = np.unique(np.quantile(error[positive], np.linspace(0.0, 1.0, bins + 1)))
     index = np.where(positive, np.digitize(error, edges[1:-1]), -1)
+    if owner is not None:
+        index = np.where(positive, index * (int(owner.max()) + 1) + owner, -1)
     candidates = []  # (size, bin, label)
     for value in np.unique(index[positive]):
         labels, found = ndimage.label(index == value)
@@ -116,8 +121,12 @@ class VisualRefinement(Stage):
                  lr_colours: float = 0.01, betas=(0.9, 0.9), eps: float = 1e-6, background=(1.0, 1.0, 1.0),
                  schedule=None, cleanup: bool = True, init_shape: str = "trace", init_radius: float | None = None,
                  udf_distance: float | None = None, xing_weight: float = 0.0, contain_weight: float = 0.0,
-                 outline: str = "polygon", fit_tolerance: float = 1.0, device: str = "cpu"):
+                 outline: str = "polygon", fit_tolerance: float = 1.0, split_at_objects: bool = False,
+                 contain_in: str = "segment", device: str = "cpu"):
         check_outline(outline, fit_tolerance, "visual")
+        if contain_in not in ("segment", "structure"):
+            raise UserError(f"visual.contain_in must be segment or structure, got {contain_in!r}")
+        self.split_at_objects, self.contain_in = bool(split_at_objects), contain_in
         self.outline, self.fit_tolerance = outline, float(fit_tolerance)
         if rounds < 1 or not 0 < add_fraction <= 1 or bins < 1:
             raise UserError("visual.rounds and visual.bins must be >= 1, visual.add_fraction in (0, 1]")
@@ -165,9 +174,13 @@ class VisualRefinement(Stage):
 
         error = ((self._render(scene).cpu().numpy() - quantised) ** 2).sum(-1)
         error[error < self.error_threshold] = 0.0
-        regions = error_regions(error, self.bins, count, self.min_region_area * self._area)
         structure = [k for k, p in enumerate(scene.paths) if p.frozen]
         structure_masks = scene_masks(scene.select(lambda p: p.frozen))
+        owner = None
+        if self.split_at_objects and len(structure_masks):
+            # The front-most structure path at each pixel: the object the pixel shows.
+            owner = (len(structure_masks) - 1 - np.argmax(structure_masks[::-1], axis=0)) * structure_masks.any(0)
+        regions = error_regions(error, self.bins, count, self.min_region_area * self._area, owner)
         structure_areas = structure_masks.reshape(len(structure_masks), scene.width * scene.height).sum(1)
         for region in regions:
             points = self.new_path(region)
@@ -268,7 +281,8 @@ class VisualRefinement(Stage):
 
     def outside_of_segments(self, scene: Scene, movable: list[int]) -> dict:
         """For each movable path (index -> float tensor (H, W), 1 outside): the pixels outside
-        its segment, the smallest of the segments that share the most pixels with it (fixed
+        its segment (an input segment, or a structure path's shape with ``contain_in:
+        structure``), the smallest of the segments that share the most pixels with it (fixed
         at a path's first optimisation, from its shape then)."""
         import torch
 
@@ -369,7 +383,15 @@ class VisualRefinement(Stage):
         from stages.segment import load_masks
         from vector.scene import Scene
 
-        if self.contain_weight:
+        if self.contain_weight and self.contain_in == "structure":
+            from vector.raster import scene_masks
+
+            # The frozen structure paths' shapes are the objects; the background path, which
+            # covers the whole canvas, holds what lies in no other.
+            self._segments = scene_masks(Scene.from_arrays(scene).select(lambda p: p.frozen))
+            if not len(self._segments):
+                self._segments = np.ones((1, *image["image"].shape[:2]), bool)
+        elif self.contain_weight:
             if masks is None:
                 raise UserError("visual.contain_weight needs the segment stage: give the visual stage inputs masks: segment")
             self._segments = load_masks(masks)[np.asarray(masks["mask_level"]) == 0]

@@ -236,3 +236,36 @@ def test_bad_path_counts_exit_2(value, tmp_path, image_file):
                      cache=tmp_path / "cache")
     assert result.returncode == 2
     assert len(result.stderr.strip().splitlines()) == 1 and "num_paths" in result.stderr
+
+
+def test_error_regions_stop_at_object_borders():
+    error = np.zeros((32, 32))
+    error[4:20, 4:28] = 0.5           # one error patch across two objects
+    owner = np.zeros((32, 32), np.int64)
+    owner[:, 16:] = 3
+    assert len(error_regions(error, bins=1, count=4, min_area=1)) == 1
+    split = error_regions(error, bins=1, count=4, min_area=1, owner=owner)
+    assert sorted(int(r.sum()) for r in split) == [192, 192]
+    assert all(len(np.unique(owner[r])) == 1 for r in split)
+
+
+def test_a_detail_path_stays_inside_its_structure_object():
+    from vector.raster import render_scene, scene_coverage, scene_masks
+
+    def grown(contain_weight):
+        scene = simple_scene()
+        scene.append(square(4, 4, 28), (0.8, 0.3, 0.2, 1.0), layer=1, frozen=True)   # the object, x < 32
+        scene.append(square(8, 12, 12), (0.2, 0.4, 0.8, 1.0), layer=2, role="visual")  # its detail
+        wanted = scene.clone()
+        wanted.paths[2].points = square(8, 12, 40)                                    # pulled across x = 32
+        stage = refinement(contain_weight=contain_weight, contain_in="structure")
+        stage._segments = scene_masks(scene.select(lambda p: p.frozen))
+        stage.optimise(scene, render_scene(wanted).detach(), 40, "contain")
+        cov = scene_coverage(scene).masks()[2].numpy() >= 0.5
+        return (cov & ~stage._segments[1]).sum() / cov.sum(), stage._segment_of
+
+    free, _ = grown(0.0)
+    kept, owners = grown(1.0)
+    assert free > 0.25 and kept < 0.05 and list(owners.values()) == [1]
+    with pytest.raises(Exception, match="contain_in"):
+        VisualRefinement(num_paths=4, contain_in="elsewhere")
