@@ -25,7 +25,8 @@ from collections import defaultdict
 from pathlib import Path
 
 # Figures against true objects (evaluation/segmenter=svg) and of the first paths alone.
-OBJECT_FIGURES = ["edit_iou", "select_iou", "select_precision", "lod_mse_25", "lod_mse_50", "structure_mse"]
+OBJECT_FIGURES = ["edit_iou", "select_iou", "select_precision", "lod_mse_25", "lod_mse_50", "structure_mse",
+                  "background_repaints"]
 COLUMNS = ["image", "method", "simplifier", "segmenter", "num_paths", "mse", "psnr", "ssim", "vec", "paths",
            "layers", "seconds", *OBJECT_FIGURES, "setting", "run"]
 COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf"]
@@ -175,7 +176,8 @@ def summary_tables(rows: list[dict]) -> str:
         for (label, paths), members in sorted(groups.items(), key=lambda item: (item[0][0], item[0][1] or 0)):
             means = [_mean_std([r.get(key) for r in members])[0] for key in OBJECT_FIGURES]
             lines.append(f"| {label} | {paths} | {len(members)} | "
-                         + " | ".join("-" if m != m else (f"{m:.3f}" if "iou" in k or "precision" in k else f"{m:.5f}")
+                         + " | ".join("-" if m != m else (f"{m:.3f}" if "iou" in k or "precision" in k
+                                                          else f"{m:.1f}" if k == "background_repaints" else f"{m:.5f}")
                                       for k, m in zip(OBJECT_FIGURES, means)) + " |")
     return "\n".join(lines) + "\n"
 

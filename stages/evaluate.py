@@ -12,6 +12,7 @@
 - with true objects as the reference (``evaluation/segmenter=svg``): VeC over every object
   of at least ``vec_min_share`` of the canvas instead of ``vec_masks`` random ones, and
   object selection (``selection_figures``);
+- ``background_repaints``: paths in front of the first that redraw the plain background;
 - path, layer and contour counts and the SVG's size in bytes;
 - LPIPS (VGG) and CLIP similarity only where their weights are on this machine; otherwise
   ``null`` with the reason.
@@ -79,6 +80,25 @@ def lod_figures(renders: dict[str, np.ndarray], target: np.ndarray) -> dict:
                for name, image in renders.items() if name.startswith("first_")}
     figures["structure_mse"] = round(mse(renders["structure"], target), 6) if "structure" in renders else None
     return figures
+
+
+def background_repaints(scene, masks: np.ndarray, target: np.ndarray, tolerance: float = 0.1) -> int | None:
+    """How many paths after the first redraw the plain background in front of it: paths of
+    the background's colour (RGB distance <= ``tolerance``) with at least half their
+    coverage (``masks``, boolean (P, H, W)) on the input's plain background (the border's
+    colour connected to the border). None when the input has no plain background."""
+    from stages.images import plain_background
+
+    plain = plain_background(target, tolerance)
+    if not plain.any():
+        return None
+    colour = target[plain].mean(0)
+    count = 0
+    for path, mask in zip(scene.paths[1:], masks[1:]):
+        area = mask.sum()
+        if area and np.linalg.norm(path.fill[:3].numpy() - colour) <= tolerance and (mask & plain).sum() >= 0.5 * area:
+            count += 1
+    return count
 
 
 def click_point(visible: np.ndarray) -> tuple[float, float] | None:
@@ -190,7 +210,7 @@ def clip_similarity(result: np.ndarray, caption: str, model: str) -> float:
 
 
 class Evaluate(Stage):
-    VERSION = 2
+    VERSION = 3
     LIBRARIES = ("torch", "scikit-image", "numpy")
 
     def __init__(self, vec_masks: int = 4, vec_inside: float = 0.85, vec_touch: float = 0.05,
@@ -224,6 +244,7 @@ class Evaluate(Stage):
         valid = [s for s in scores if s == s]
         figures["vec"] = round(float(np.mean(valid)), 4) if valid else None
         figures["vec_masks"] = [round(s, 4) if s == s else None for s in scores]
+        figures["background_repaints"] = background_repaints(scene, drawn, target)
         renders = lod_renders(scene, background, rule)
         figures.update(lod_figures(renders, target))
         # The renders travel as 8-bit images for the run folder's strip (report()).

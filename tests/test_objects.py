@@ -138,3 +138,19 @@ def test_cli_scores_a_vector_image_against_its_objects(tmp_path):
     assert {p.name for p in (out / "lod").glob("*.png")} == {"first_25.png", "first_50.png", "structure.png"}
     missing = run_cli(*FAST, "evaluation/segmenter=svg", f"hydra.run.dir={tmp_path / 'photo'}", cache=tmp_path / "cache")  # the sample photo has none
     assert missing.returncode == 2 and "no SVG source" in missing.stderr and "Traceback" not in missing.stderr
+
+
+def test_background_repaints_count_paths_of_the_background_colour_on_the_background():
+    from stages.evaluate import background_repaints
+    from vector.raster import render_scene, scene_masks
+
+    scene = Scene(64, 64)
+    scene.append(square(-1, -1, 66), [1, 1, 1, 1], layer=0)                 # the background
+    scene.append(square(16, 16, 32), [0.6, 0.2, 0.6, 1], layer=1)           # the object
+    scene.append(square(24, 24, 8), [1, 1, 1, 1], layer=2, role="visual")   # its own white part
+    target = render_scene(scene).detach().numpy()
+    assert background_repaints(scene, scene_masks(scene), target) == 0
+    scene.append(square(2, 2, 10), [0.98, 1, 1, 1], layer=2, role="visual")  # white drawn on the white
+    assert background_repaints(scene, scene_masks(scene), target) == 1
+    noisy = np.random.default_rng(1).random((64, 64, 3))
+    assert background_repaints(scene, scene_masks(scene), noisy) is None
