@@ -42,6 +42,7 @@ init_paths:
   bridge_width: 3.0         # width of the lines joining a mask's pieces, px at 512
   outline: polygon          # polygon: Douglas-Peucker, straight segments (the paper) | curves: fitted cubics, corners kept
   fit_tolerance: 1.0        # curves: largest distance of the outline from the mask's boundary, px at 512
+  complete_hidden: false    # grow each structure mask, within its convex hull, under the masks in front of it
 
 structure:
   _target_: stages.structure.StructureOptimizer
@@ -56,6 +57,15 @@ structure:
   composite_weight: 0.02    # MSE of the full composite against the input
   colour_low: 0.2           # random mask colours are uniform in [colour_low, 1]
   seed: ${seed}
+  device: ${device}
+
+refit:                      # the coloured structure paths fitted to the input's edges (not in the paper)
+  _target_: stages.refit.StructureRefit
+  iterations: 0             # Adam steps on the structure points alone; 0 = the paper's (no refit)
+  lr_points: 0.2            # px at 512
+  betas: [0.9, 0.9]
+  eps: 1.0e-6
+  background: ${canvas.background}
   device: ${device}
 
 visual:

@@ -5,9 +5,12 @@ largest layered masks (``stages.layer_masks.select_structure``). Each mask's out
 (pieces bridged, holes slit open) is, with ``outline: polygon`` (the paper's), simplified
 with tolerance ``epsilon`` (pixels at 512 px, scaled to the canvas), every polygon edge a
 straight cubic segment; with ``outline: curves``, fitted by cubics within
-``fit_tolerance`` (px at 512) with its corners kept; the fill is the input's mean colour inside the mask, opaque. Output
-artifact: the scene (``scene_*`` arrays, see ``vector.scene``); a path's id is the index
-of its mask in the layered masks.
+``fit_tolerance`` (px at 512) with its corners kept; the fill is the input's mean colour
+inside the mask, opaque. With ``complete_hidden`` each mask first grows, within its convex
+hull, under the masks in front of it (``complete_hidden``).
+Output artifact: the scene (``scene_*`` arrays, see ``vector.scene``; a path's id is the
+index of its mask in the layered masks) and ``masks``, the masks the paths were traced
+from, in scene order (Stage I fits to them).
 """
 from __future__ import annotations
 
@@ -55,13 +58,31 @@ def check_outline(outline: str, tolerance: float, node: str) -> None:
         raise UserError(f"{node}.fit_tolerance must be > 0 (pixels at 512 px), got {tolerance!r}")
 
 
+def complete_hidden(masks: np.ndarray) -> np.ndarray:
+    """Masks (M, H, W) in drawing order, each extended within its convex hull under the
+    masks drawn after it: what a shape hides behind the shapes in front of it is unseen,
+    and a whole disc, ellipse or box behind them is the likeliest shape (a face continues
+    under its eyes, an ear under the head). The render does not change, since the added
+    pixels are covered; the first mask (the background) is left as it is."""
+    from skimage.morphology import convex_hull_image
+
+    completed = masks.copy()
+    in_front = np.zeros(masks.shape[1:], bool)
+    for index in range(len(masks) - 1, 0, -1):
+        if in_front.any() and masks[index].any():
+            completed[index] |= convex_hull_image(masks[index]) & in_front
+        in_front |= masks[index]
+    return completed
+
+
 class DouglasPeuckerInit(Stage):
-    VERSION = 1
+    VERSION = 2  # 2: the artifact carries the masks the paths were traced from
     LIBRARIES = ("numpy", "opencv-contrib-python-headless", "scipy")
 
     def __init__(self, num_paths: int, structure_fraction: float = 0.5, epsilon: float = 5.0, bridge_width: float = 3.0,
-                 outline: str = "polygon", fit_tolerance: float = 1.0):
+                 outline: str = "polygon", fit_tolerance: float = 1.0, complete_hidden: bool = False):
         check_outline(outline, fit_tolerance, "init_paths")
+        self.complete_hidden = bool(complete_hidden)
         self.outline, self.fit_tolerance = outline, float(fit_tolerance)
         if not 0 < structure_fraction <= 1:
             raise UserError(f"init_paths.structure_fraction must be in (0, 1], got {structure_fraction!r}")
@@ -71,6 +92,7 @@ class DouglasPeuckerInit(Stage):
         self.epsilon, self.bridge_width = float(epsilon), float(bridge_width)
 
     def run(self, layers: dict, image: dict) -> dict:
+        from stages.masks import pack
         from vector.scene import Scene
 
         picture = image["image"]
@@ -78,13 +100,16 @@ class DouglasPeuckerInit(Stage):
         masks = load_masks(layers)
         height, width = masks.shape[1:]
         indices, layer_of = select_structure(layers, self.budget)
+        chosen = masks[indices]
+        if self.complete_hidden:
+            chosen = complete_hidden(chosen)
         scene = Scene(width, height)
-        for index, layer in zip(indices, layer_of):
-            points = trace_path(masks[index], self.epsilon * scale, self.bridge_width * scale, self.outline,
+        for mask, visible, index, layer in zip(chosen, masks[indices], indices, layer_of):
+            points = trace_path(mask, self.epsilon * scale, self.bridge_width * scale, self.outline,
                                 self.fit_tolerance * scale)
-            path = scene.append(points, mean_colour(picture, masks[index]), layer=int(layer), role="structure")
+            path = scene.append(points, mean_colour(picture, visible), layer=int(layer), role="structure")
             path.id = int(index)
-        return scene.to_arrays()
+        return {**scene.to_arrays(), "masks": pack(chosen), "canvas": [width, height]}
 
     def report(self, artifact: dict, run_dir) -> dict:
         layers = artifact["scene_layers"]

@@ -67,8 +67,11 @@ class StructureOptimizer(Stage):
         from vector.scene import Scene
 
         device = torch.device(self.device)
-        scene = Scene.from_arrays(scene, device=device)
-        masks = load_masks(layers)[[p.id for p in scene.paths]]
+        arrays = scene
+        scene = Scene.from_arrays(arrays, device=device)
+        # The path initialisation may hand over its own masks (completed under the masks in
+        # front); otherwise each path's mask is the layered mask it was traced from.
+        masks = load_masks(arrays) if "masks" in arrays else load_masks(layers)[[p.id for p in scene.paths]]
         before = path_ious(scene, masks)
         target = torch.as_tensor(image["image"], device=device)
         height, width = masks.shape[1:]

@@ -266,7 +266,7 @@ def test_structure_iterations_recompute_structure_and_colour_only(tmp_path, imag
     lineage = json.loads((tmp_path / "b" / "lineage.json").read_text())
     status = {name: record["status"] for name, record in lineage.items()}
     assert status == {"load": "hit", "simplify": "hit", "segment": "hit", "layer_masks": "hit",
-                      "init_paths": "hit", "structure": "computed", "color": "computed",
+                      "init_paths": "hit", "structure": "computed", "color": "computed", "refit": "computed",
                       "visual": "computed", "export": "computed", "reference_segment": "hit", "evaluate": "computed"}
     for name in ("structure.svg", "layers/structure_upto_0.png", "metrics.json"):
         assert (tmp_path / "b" / name).exists()
@@ -304,3 +304,23 @@ def test_awkward_images_give_a_valid_structure_svg(kind, tmp_path):
         assert metrics["structure_paths"] == 1 and metrics["structure_layers"] == 1
     assert metrics["structure_layers"] <= 8
     ET.fromstring((tmp_path / "run" / "structure.svg").read_text())
+
+
+def test_hidden_parts_are_completed_under_the_masks_in_front():
+    from stages.init_paths import complete_hidden
+
+    background = np.ones((SIZE, SIZE), bool)
+    ball = disc(32, 30, 16)
+    card = box(26, 28, 38, 62)          # a bar across the ball's right half
+    crescent = ball & ~card             # what the segmentation sees of the ball
+    out = complete_hidden(np.stack([background, crescent, card]))
+    assert out[0].all() and np.array_equal(out[2], card)           # the front mask is as it was
+    assert (out[1] & ball).sum() / (out[1] | ball).sum() > 0.9     # the ball is whole again ...
+    assert not (out[1] & ~crescent & ~card).any()                  # ... and grew only under the card
+    alone = complete_hidden(np.stack([background, crescent]))      # nothing in front: unchanged
+    assert np.array_equal(alone[1], crescent)
+
+
+def test_structure_fits_the_completed_masks(tmp_path, image_file):
+    result = run_pipeline(tmp_path / "run", tmp_path / "cache", f"input={image_file}", *FAST, "init_paths.complete_hidden=true")
+    assert result["structure_paths"] >= 2

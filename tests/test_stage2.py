@@ -161,7 +161,7 @@ def test_stage_two_never_moves_structure_paths(tmp_path, image_file):
     run_pipeline(tmp_path / "run", cache, f"input={image_file}", *FAST, "canvas.size=48", "num_paths=12")
     lineage = json.loads((tmp_path / "run" / "lineage.json").read_text())
     store = Cache(cache)
-    before = Scene.from_arrays(store.load(lineage["color"]["key"]))
+    before = Scene.from_arrays(store.load(lineage["refit"]["key"]))
     after = Scene.from_arrays(store.load(lineage["visual"]["key"]))
     frozen = [p for p in after.paths if p.frozen]
     assert len(frozen) == len(before) > 0
@@ -187,8 +187,8 @@ def test_end_to_end_run_folder_follows_the_contract(tmp_path, image_file):
     assert 0 <= metrics["mse"] < 0.1 and metrics["psnr"] > 10 and -1 <= metrics["ssim"] <= 1
     assert metrics["psnr"] == pytest.approx(10 * math.log10(1 / metrics["mse"]), abs=0.01)
     assert metrics["num_layers"] == len({g.get("data-layer") for g in groups})
-    stages = ["load", "simplify", "segment", "layer_masks", "init_paths", "structure", "color", "visual", "export",
-              "reference_segment", "evaluate"]
+    stages = ["load", "simplify", "segment", "layer_masks", "init_paths", "structure", "color", "refit", "visual",
+              "export", "reference_segment", "evaluate"]
     assert set(stages) | {"total", "this_run"} <= set(metrics["seconds"])
     lineage = json.loads((out / "lineage.json").read_text())
     assert list(lineage) == stages

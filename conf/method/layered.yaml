@@ -8,7 +8,8 @@ stages:
   init_paths: {config: init_paths, inputs: {layers: layer_masks, image: load}}
   structure: {config: structure, inputs: {scene: init_paths, layers: layer_masks, image: load}}
   color: {config: color, inputs: {scene: structure, image: load}}
-  visual: {config: visual, inputs: {scene: color, image: load, masks: segment}}
+  refit: {config: refit, inputs: {scene: color, image: load}}
+  visual: {config: visual, inputs: {scene: refit, image: load, masks: segment}}
   export: {config: export, inputs: {scene: visual, image: load}}
   reference_segment: {config: evaluation.segmenter, inputs: {image: load}, report: false}
   evaluate: {config: evaluation.metrics, inputs: {export: export, image: load, segmentation: reference_segment}}
