@@ -58,10 +58,42 @@ def register_resolvers() -> None:
         OmegaConf.register_new_resolver(name, function, replace=True)
 
 
+def _sweep_jobs() -> int:
+    """How many jobs of this sweep run side by side (1 outside a parallel sweep)."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        hydra_cfg = HydraConfig.get()
+    except ValueError:  # not inside a Hydra job (the API, the benchmarks)
+        return 1
+    jobs = (hydra_cfg.launcher or {}).get("n_jobs") if str(hydra_cfg.mode) in ("MULTIRUN", "RunMode.MULTIRUN") else None
+    if not isinstance(jobs, int) or jobs == 0:
+        return 1
+    return jobs if jobs > 0 else max(1, (os.cpu_count() or 1) + 1 + jobs)  # joblib: -1 = every core
+
+
+def check_device(device) -> None:
+    """Refuse a device this machine does not have, in one line."""
+    from pipeline import UserError
+
+    text = str(device)
+    if text == "cpu":
+        return
+    if not (text == "cuda" or text.startswith("cuda:") and text[5:].isdigit()):
+        raise UserError(f"device must be cpu, cuda or cuda:N, got {text!r}")
+    import torch
+
+    if not torch.cuda.is_available():
+        raise UserError(f"device={text} asked for, but this machine has no CUDA device that torch can use; pass device=cpu")
+    if ":" in text and int(text[5:]) >= torch.cuda.device_count():
+        raise UserError(f"device={text} asked for, but torch sees {torch.cuda.device_count()} CUDA device(s)")
+
+
 def check_settings(cfg) -> None:
     """Reject top-level settings that make no sense, with a one-line reason."""
     from pipeline import UserError
 
+    check_device(cfg.device)
     num_paths = cfg.get("num_paths")
     if not isinstance(num_paths, int) or isinstance(num_paths, bool) or not 1 <= num_paths <= MAX_PATHS:
         raise UserError(f"num_paths must be an integer from 1 to {MAX_PATHS}, got {num_paths!r}")
@@ -81,9 +113,16 @@ def execute(cfg, run_dir: Path) -> dict:
     from pipeline.graph import Graph
 
     start = time.perf_counter()
+    from pipeline import UserError
+    from pipeline.threads import apply_thread_policy
+
     if cfg.input is None:
         cfg.input = str(SAMPLE)
     check_settings(cfg)
+    try:
+        apply_thread_policy(cfg.get("threads", "auto"), _sweep_jobs())
+    except ValueError as error:
+        raise UserError(str(error)) from None
     run_dir.mkdir(parents=True, exist_ok=True)
     cache = Cache(cache_root(cfg), lock_mode=cfg.cache.lock, stale_seconds=cfg.cache.stale_seconds)
     graph = Graph.from_config(cfg.method.stages, cfg, cache)

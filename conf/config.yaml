@@ -1,8 +1,8 @@
 # layervec: raster image -> layered SVG. Every key can be overridden on the command line.
 defaults:
   - method: layered
-  - simplifier: l0
-  - segmenter: felzenszwalb
+  - simplifier: regions   # the paper's is sds (needs Stable Diffusion); l0 | gaussian | bilateral | slic | none
+  - segmenter: flat       # the paper's is sam (needs SAM); felzenszwalb | hierarchical
   - color: dominant
   - evaluation/segmenter: coarse   # the VeC reference masks: coarse | nested | sam
   - _self_
@@ -13,7 +13,8 @@ canvas:
   size: 256            # long side in pixels; the other side follows the aspect ratio
   background: [1.0, 1.0, 1.0]   # RGB in [0, 1] under transparent pixels
 seed: 0
-device: cpu
+device: cpu            # cpu | cuda | cuda:N
+threads: auto          # torch threads: auto = this run's share of the cores (a parallel sweep's jobs split them), or N
 dataset: data          # folder of images for the experiments (conf/experiment/), relative to the working directory
 cache_dir: ${oc.env:LAYERVEC_CACHE_DIR,null}   # null = <repo>/cache
 cache:
@@ -31,7 +32,7 @@ layer_masks:
   duplicate_iou: 0.7        # IoU above which a mask duplicates one already placed
   swallow_fraction: 0.5     # share of a smaller placed mask that a larger one may not cover
   inside_fraction: 0.5      # share of a mask inside a larger one that sends it a layer forward
-  plain_background: null    # RGB distance: masks mostly inside the plain background are not drawn in front (null = off)
+  plain_background: 0.1     # RGB distance: masks mostly inside the plain background are not drawn in front (null = off, the paper)
   background_share: 0.8     # ... "mostly": this share of the mask
 
 init_paths:
@@ -40,7 +41,7 @@ init_paths:
   structure_fraction: 0.125 # share of num_paths the structure layers may use (the paper: at most 0.5; the release: 0.4)
   epsilon: 2.0              # Douglas-Peucker tolerance, px at 512 (the release: 5)
   bridge_width: 3.0         # width of the lines joining a mask's pieces, px at 512
-  outline: polygon          # polygon: Douglas-Peucker, straight segments (the paper) | curves: fitted cubics, corners kept
+  outline: curves           # curves: fitted cubics, corners kept | polygon: Douglas-Peucker, straight segments (the paper)
   fit_tolerance: 1.0        # curves: largest distance of the outline from the mask's boundary, px at 512
   complete_hidden: false    # grow each structure mask, within its convex hull, under the masks in front of it
 
@@ -61,7 +62,7 @@ structure:
 
 refit:                      # the coloured structure paths fitted to the input's edges (not in the paper)
   _target_: stages.refit.StructureRefit
-  iterations: 0             # Adam steps on the structure points alone; 0 = the paper's (no refit)
+  iterations: 30            # Adam steps on the structure points alone; 0 = the paper's (no refit)
   lr_points: 0.2            # px at 512
   betas: [0.9, 0.9]
   eps: 1.0e-6

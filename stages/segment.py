@@ -207,14 +207,31 @@ def absorb_regions(labels: np.ndarray, min_radius: float, min_area: float) -> np
 class FlatSegmenter(Segmenter):
     """Regions of one flat colour: every 8-connected piece of pixels of exactly the same
     colour (in 8-bit steps) is a mask. Made for levels painted region by region
-    (``simplifier=regions``), where a region and its colour are the same thing."""
+    (``simplifier=regions``) and for flat artwork, where a region and its colour are the
+    same thing. A level that is not flat (its pieces of ``min_area`` or more cover less
+    than ``flat_share`` of it: a photo, or a blurred level) is segmented by Felzenszwalb
+    with ``scale``, ``sigma``, ``min_size`` instead (``FelzenszwalbSegmenter``)."""
 
     VERSION = 1
 
+    def __init__(self, min_area: float = 100.0, flat_share: float = 0.5, scale: float = 1000.0, sigma: float = 0.8,
+                 min_size: float = 400.0):
+        super().__init__(min_area)
+        if not 0 <= flat_share <= 1:
+            raise UserError(f"segmenter.flat_share must be in [0, 1], got {flat_share!r}")
+        self.flat_share = float(flat_share)
+        self.fallback = FelzenszwalbSegmenter(scale, sigma, min_size, min_area)
+
     def segment(self, image):
         codes = np.round(np.asarray(image, np.float64) * 255).astype(np.int64)
-        key = (codes[..., 0] * 256 + codes[..., 1]) * 256 + codes[..., 2]
-        return [np.unique(key, return_inverse=True)[1].reshape(key.shape)]
+        key = np.unique((codes[..., 0] * 256 + codes[..., 1]) * 256 + codes[..., 2], return_inverse=True)[1]
+        labels = key.reshape(codes.shape[:2])
+        min_area = self.min_area * length_scale(image) ** 2
+        flat = sum(int(piece.sum()) for piece in pieces_of_labels(labels, max(min_area, 1)))
+        # pieces_of_labels fills holes, so a region around others counts them too: bound it.
+        if min(flat, labels.size) < self.flat_share * labels.size:
+            return self.fallback.segment(image)
+        return [labels]
 
 
 def load_masks(artifact: dict) -> np.ndarray:

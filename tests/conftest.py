@@ -49,9 +49,15 @@ def cache_dir(tmp_path) -> Path:
     return path
 
 
-def run_cli(*overrides: str, cache: Path, cwd: Path = REPO, timeout: float = 300) -> subprocess.CompletedProcess:
-    """Run ``python run.py`` with overrides and a private cache; return the finished process."""
+def run_cli(*overrides: str, cache: Path, cwd: Path = REPO, timeout: float = 300,
+            env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    """Run ``python run.py`` with overrides and a private cache; return the finished process.
+    ``env`` adds environment variables (an empty value removes one)."""
+    extra = env or {}
     env = dict(os.environ, LAYERVEC_CACHE_DIR=str(cache))
+    env.update({k: v for k, v in extra.items() if v})
+    for key in [k for k, v in extra.items() if not v]:
+        env.pop(key, None)
     return subprocess.run(
         [sys.executable, str(REPO / "run.py"), *overrides],
         cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout,

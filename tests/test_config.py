@@ -35,6 +35,9 @@ NEEDS_WEIGHTS = {("simplifier", "sds"), ("segmenter", "sam"), ("evaluation/segme
 @pytest.mark.parametrize("group, option", list(group_options()))
 def test_option_composes_and_instantiates(group, option, image_file, monkeypatch):
     monkeypatch.setenv("HF_HUB_OFFLINE", "1")
+    # The true-object reference reads the SVG source beside the image.
+    image_file.with_suffix(".svg").write_text('<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 8 8">'
+                                              '<rect width="4" height="4"/></svg>')
     cfg = compose_with(f"{group}={option}", f"input={image_file}", "canvas.size=32")
     for name, spec in cfg.method.stages.items():
         node = OmegaConf.select(cfg, spec.config)

@@ -118,3 +118,15 @@ def test_background_path_takes_the_plain_background_colour():
     assert torch.allclose(scene.paths[0].fill[:3], torch.ones(3))
     DominantColour(plain_background=None, min_visible=0.5).fit(scene, image, quantised, labels, palette)
     assert not torch.allclose(scene.paths[0].fill[:3], torch.ones(3))
+
+
+def test_a_level_that_is_not_flat_is_segmented_by_felzenszwalb():
+    from conftest import blocks_image
+
+    photo = (blocks_image(64, seed=2) / 255.0).astype(np.float32)  # flat blocks under noise
+    flat = FlatSegmenter(min_area=2000)  # 31 px at 64 px: the blocks survive, noise specks do not
+    assert len(np.unique(flat.segment(photo)[0])) == len(np.unique(flat.fallback.segment(photo)[0]))
+    masks = load_masks(flat.run(image={"image": photo}))
+    colours = len(np.unique(np.round(photo * 255).reshape(-1, 3), axis=0))
+    assert 2 <= len(masks) < colours / 50       # regions of the graph cut, not one per noisy colour
+    assert min(int(m.sum()) for m in masks) >= 31

@@ -1,0 +1,119 @@
+"""The layered result judged against true objects, on every development image with an SVG source.
+
+    python bench/objects.py                          # 256 px, 128 paths: layered, LIVE, VTracer
+    python bench/objects.py --methods layered -- init_paths.structure_fraction=0.5
+    python bench/objects.py --paths 64 128 256 --methods layered   # does a larger budget help?
+
+For each image and method it runs the method with ``evaluation/segmenter=svg`` (the image's
+own SVG objects) and prints one row per run and the means per method: MSE, VeC against the
+objects, one-click selection (edit_iou, select_iou, select_precision), the first 25 % of
+the paths and the structure alone (lod), background repaints, paths and seconds. Then the
+issue's targets, each with the figure it compares. Run folders go under ``--out``; the
+cache is the usual one, so a second call only re-reports.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+METHODS = {
+    "layered": ["method=layered"],
+    "live": ["method=live"],
+    "vtracer": ["method=vtracer"],
+    "vtracer_compact": ["method=vtracer", "baselines.vtracer.filter_speckle=16", "baselines.vtracer.layer_difference=32"],
+}
+FIGURES = ["mse", "vec", "edit_iou", "select_iou", "select_precision", "lod_mse_25", "lod_mse_50", "structure_mse",
+           "background_repaints", "num_paths"]
+
+
+def vector_images() -> list[str]:
+    return sorted(p.stem for p in (REPO / "data").glob("*.png") if p.with_suffix(".svg").is_file())
+
+
+def mean(values) -> float | None:
+    values = [v for v in values if v is not None]
+    return sum(values) / len(values) if values else None
+
+
+def show(value) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        return f"{value:.5f}" if abs(value) < 0.01 else f"{value:.3f}"
+    return str(value)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("overrides", nargs="*", help="config overrides for the layered method, key=value")
+    parser.add_argument("--out", default="/tmp/layervec-objects", help="parent of the run folders")
+    parser.add_argument("--images", nargs="*", default=None, help="default: every data/*.png with an .svg beside it")
+    parser.add_argument("--methods", nargs="*", default=["layered", "live", "vtracer", "vtracer_compact"], choices=list(METHODS))
+    parser.add_argument("--paths", nargs="*", type=int, default=[128])
+    parser.add_argument("--size", type=int, default=256)
+    args = parser.parse_args()
+    from hydra import compose, initialize_config_dir
+
+    import run
+
+    run.register_resolvers()
+    images = args.images or vector_images()
+    results: dict[tuple, dict] = {}
+    for method in args.methods:
+        for paths in args.paths:
+            for name in images:
+                overrides = [f"input={REPO / 'data' / (name + '.png')}", f"canvas.size={args.size}", f"num_paths={paths}",
+                             "evaluation/segmenter=svg", *METHODS[method]]
+                if method == "layered":
+                    overrides += args.overrides
+                with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+                    cfg = compose(config_name="config", overrides=overrides)
+                metrics = run.execute(cfg, Path(args.out) / f"{method}_{paths}" / name)
+                results[(method, paths, name)] = metrics
+    print("| method | N | image | " + " | ".join(FIGURES) + " | seconds |")
+    print("|" + "---|" * (len(FIGURES) + 4))
+    for (method, paths, name), metrics in results.items():
+        print(f"| {method} | {paths} | {name} | " + " | ".join(show(metrics.get(k)) for k in FIGURES)
+              + f" | {metrics['seconds']['total']:.1f} |")
+    print()
+    print("| method | N | images | " + " | ".join(FIGURES) + " | seconds |")
+    print("|" + "---|" * (len(FIGURES) + 4))
+    means = {}
+    for method in args.methods:
+        for paths in args.paths:
+            rows = [m for (me, p, _), m in results.items() if me == method and p == paths]
+            means[(method, paths)] = {k: mean([r.get(k) for r in rows]) for k in FIGURES}
+            seconds = mean([r["seconds"]["total"] for r in rows])
+            print(f"| {method} | {paths} | {len(rows)} | " + " | ".join(show(means[(method, paths)][k]) for k in FIGURES)
+                  + f" | {seconds:.1f} |")
+    if "layered" in args.methods and 128 in args.paths:
+        ours = means[("layered", 128)]
+        print("\nTargets (layered, N=128):")
+        print(f"  edit_iou >= 0.85: {show(ours['edit_iou'])}; select_iou >= 0.70: {show(ours['select_iou'])}; "
+              f"select_precision >= 0.90: {show(ours['select_precision'])}; VeC >= 0.80: {show(ours['vec'])}")
+        if ("live", 128) in means:
+            live = means[("live", 128)]
+            print(f"  VeC >= 1.3 x LIVE's ({show(live['vec'])}): {show(ours['vec'])}; "
+                  f"lod_mse_25 <= LIVE's ({show(live['lod_mse_25'])}): {show(ours['lod_mse_25'])}")
+        if ("vtracer", 128) in means:
+            print(f"  lod_mse_25 <= 0.5 x VTracer's ({show(means[('vtracer', 128)]['lod_mse_25'])}): {show(ours['lod_mse_25'])}")
+        if ("vtracer_compact", 128) in means:
+            print(f"  structure alone <= VTracer compact's MSE ({show(means[('vtracer_compact', 128)]['mse'])}): "
+                  f"{show(ours['structure_mse'])}")
+        print(f"  background repaints <= 2 per image: mean {show(ours['background_repaints'])}, max "
+              f"{max((m.get('background_repaints') or 0) for (me, p, _), m in results.items() if me == 'layered' and p == 128)}")
+    if "layered" in args.methods and len(args.paths) > 1:
+        worse = [name for name in images
+                 if any(results[("layered", b, name)]["mse"] > results[("layered", a, name)]["mse"]
+                        for a, b in zip(args.paths, args.paths[1:]))]
+        print(f"\nImages whose MSE rises with more paths ({' -> '.join(map(str, args.paths))}): {worse or 'none'}")
+    (Path(args.out) / "objects.json").write_text(json.dumps({" ".join(map(str, k)): v for k, v in results.items()}, indent=1))
+
+
+if __name__ == "__main__":
+    main()

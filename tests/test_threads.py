@@ -1,0 +1,49 @@
+"""Thread policy: each process gets its share of the cores, and the result does not depend on it."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from conftest import FAST, run_cli
+from pipeline.threads import choose_threads
+
+
+@pytest.mark.parametrize("cores, jobs, load, expected", [
+    (2, 1, 0.0, 2), (2, 2, 0.0, 1), (2, 4, 0.0, 1), (16, 4, 0.0, 4), (16, 3, 0.0, 5),
+    (2, 1, 1.0, 1),        # another run already keeps one core busy
+    (8, 1, 20.0, 1),       # never below one
+])
+def test_auto_gives_each_job_its_share_of_the_cores(cores, jobs, load, expected):
+    assert choose_threads("auto", cores, jobs, load) == expected
+
+
+def test_an_explicit_count_wins_and_nonsense_is_refused():
+    assert choose_threads(3, cores=2) == 3
+    for bad in (0, -1, "many", True, 1.5):
+        with pytest.raises(ValueError):
+            choose_threads(bad, cores=2)
+
+
+def test_one_thread_or_two_give_the_same_svg(tmp_path, image_file):
+    svgs = []
+    for threads in (1, 2):
+        out = tmp_path / f"t{threads}"
+        result = run_cli(f"input={image_file}", *FAST, "num_paths=8", f"threads={threads}", f"hydra.run.dir={out}",
+                         cache=tmp_path / f"cache{threads}", env={"OMP_NUM_THREADS": ""})
+        assert result.returncode == 0, result.stderr
+        svgs.append((out / "final.svg").read_text())
+        assert json.loads((out / "metrics.json").read_text())["mse"] >= 0
+    assert svgs[0] == svgs[1]
+
+
+@pytest.mark.parametrize("option, message", [("threads=0", "threads"), ("device=cuda", "device"),
+                                             ("device=tpu", "device")])
+def test_bad_threads_and_missing_devices_exit_2_with_one_line(tmp_path, image_file, option, message):
+    import torch
+
+    if option == "device=cuda" and torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    result = run_cli(f"input={image_file}", *FAST, option, f"hydra.run.dir={tmp_path / 'run'}", cache=tmp_path / "cache")
+    assert result.returncode == 2 and message in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
