@@ -7,5 +7,5 @@ hydra:
     subdir: ${hydra.job.num}
   sweeper:
     params:
-      simplifier: l0,none
+      simplifier: regions,none
       input: ${images:${dataset}}

@@ -8,5 +8,5 @@ hydra:
     subdir: ${hydra.job.num}
   sweeper:
     params:
-      simplifier: l0,gaussian,bilateral,slic
+      simplifier: regions,l0,gaussian,bilateral,slic
       input: ${images:${dataset}}
