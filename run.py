@@ -15,6 +15,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent
 SAMPLE = REPO / "data" / "astronaut.png"
 MAX_PATHS = 4096
+# Above this canvas a CPU run takes far too long (4096 px spent six minutes simplifying and
+# was still segmenting after ten); larger canvases are for device=cuda.
+MAX_CPU_CANVAS = 1024
 
 log = logging.getLogger("layervec")
 
@@ -94,6 +97,10 @@ def check_settings(cfg) -> None:
     from pipeline import UserError
 
     check_device(cfg.device)
+    size = cfg.canvas.get("size")
+    if str(cfg.device) == "cpu" and isinstance(size, int) and size > MAX_CPU_CANVAS:
+        raise UserError(f"canvas.size={size} is more than a CPU run finishes in reasonable time; pass canvas.size="
+                        f"{MAX_CPU_CANVAS} or less (512 is the paper's), or device=cuda")
     num_paths = cfg.get("num_paths")
     if not isinstance(num_paths, int) or isinstance(num_paths, bool) or not 1 <= num_paths <= MAX_PATHS:
         raise UserError(f"num_paths must be an integer from 1 to {MAX_PATHS}, got {num_paths!r}")

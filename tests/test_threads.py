@@ -1,4 +1,5 @@
-"""Thread policy: each process gets its share of the cores, and the result does not depend on it."""
+"""Thread policy: each process gets its share of the cores, and the result does not depend on it;
+devices and canvases the machine cannot serve are refused in one line."""
 from __future__ import annotations
 
 import json
@@ -38,7 +39,7 @@ def test_one_thread_or_two_give_the_same_svg(tmp_path, image_file):
 
 
 @pytest.mark.parametrize("option, message", [("threads=0", "threads"), ("device=cuda", "device"),
-                                             ("device=tpu", "device")])
+                                             ("device=tpu", "device"), ("canvas.size=4096", "canvas.size")])
 def test_bad_threads_and_missing_devices_exit_2_with_one_line(tmp_path, image_file, option, message):
     import torch
 
