@@ -13,8 +13,8 @@ each mask M of a layer, with I = |U and M|:
 
 With ``plain_background`` (an RGB tolerance; null = off), masks lying at least
 ``background_share`` inside the image's plain background (``stages.images.plain_background``:
-the border's colour, connected to the border) are left out: the background path draws it,
-and it is not drawn again in front of the objects.
+the border's colour, connected to the border) are left out, and the others lose what they
+cover of it: the background path draws it, and it is not drawn again in front of the objects.
 
 All placed masks are kept here; ``select_structure`` (used by the path initialisation)
 applies the structure budget, so that a sweep over ``num_paths`` reuses this stage.
@@ -38,7 +38,7 @@ BACKGROUND_LEVEL = -1
 
 
 class LayerMasks(Stage):
-    VERSION = 2
+    VERSION = 3
     LIBRARIES = ("numpy",)
 
     def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5,
@@ -89,8 +89,18 @@ class LayerMasks(Stage):
         layers: list[list[BoxedMask]] = [[background]]
         members: list[list[int]] = [[-1]]
         for index in range(len(stack)):
-            candidate = BoxedMask.of(stack[index])
-            if candidate.area == 0 or np.count_nonzero(stack[index] & plain) >= self.background_share * candidate.area:
+            mask = stack[index]
+            on_background = np.count_nonzero(mask & plain)
+            if on_background >= self.background_share * np.count_nonzero(mask):
+                continue
+            if on_background:
+                # What a mask takes of the plain background (a notch or a gap between two
+                # parts that a coarse level filled in) is drawn by the background path: a
+                # shape that covered it would need a patch of background colour in front.
+                mask = mask & ~plain
+                stack[index] = mask
+            candidate = BoxedMask.of(mask)
+            if candidate.area == 0:
                 continue
             layer = self.place(candidate, layers)
             if layer is None:

@@ -101,6 +101,11 @@ def test_layering_leaves_the_background_to_the_background_path():
     kept = load_masks(LayerMasks(plain_background=0.1).run(masks=segmented, image={"image": image}))
     assert len(kept) == 2 and np.array_equal(kept[1], face)          # the full canvas, then the face
     assert len(load_masks(LayerMasks().run(masks=segmented, image={"image": image}))) == 3  # off: white drawn again
+    # A mask that spills onto the background (a coarse level filled a gap) loses the spill.
+    spilled = disc(50, 50, 44)
+    segmented = {"masks": pack(spilled[None]), "mask_level": np.zeros(1, np.int64), "canvas": [SIZE, SIZE]}
+    kept = load_masks(LayerMasks(plain_background=0.1).run(masks=segmented, image={"image": image}))
+    assert np.array_equal(kept[1], spilled & ~white) and (kept[1] & face).sum() == (spilled & face).sum()
 
 
 def test_background_path_takes_the_plain_background_colour():
