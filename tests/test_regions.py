@@ -135,3 +135,20 @@ def test_a_level_that_is_not_flat_is_segmented_by_felzenszwalb():
     colours = len(np.unique(np.round(photo * 255).reshape(-1, 3), axis=0))
     assert 2 <= len(masks) < colours / 50       # regions of the graph cut, not one per noisy colour
     assert min(int(m.sum()) for m in masks) >= 31
+
+
+def test_nested_shapes_give_nested_masks_and_layers():
+    image = face_image()
+    levels = RegionSimplifier().run(image={"image": image})
+    layered = LayerMasks(plain_background=0.1).run(masks=FlatSegmenter(min_area=100).run(levels=levels),
+                                                   image={"image": image})
+    masks, layer = load_masks(layered), layered["mask_layer"]
+
+    def layer_of(shape):
+        best = max(range(len(masks)), key=lambda k: (masks[k] & shape).sum() / (masks[k] | shape).sum())
+        assert (masks[best] & shape).sum() / (masks[best] | shape).sum() > 0.8
+        return layer[best]
+
+    face, eye = layer_of(disc(50, 50, 36)), layer_of(disc(40, 36, 5))
+    assert 0 < face < eye                          # the whole face behind, its eye in front of it
+    assert not (masks[1:] & plain_background(image, 0.1)).any()   # nothing redraws the background
