@@ -95,6 +95,7 @@ visual:
   contain_weight: 0.0       # > 0: also penalise the share of each visual path outside its segment of the input (not in the paper)
   contain_in: segment       # ... segment: the input's level-0 segments | structure: the structure paths' shapes
   split_at_objects: false   # error regions stop at the structure paths' borders, so a new path starts inside one object
+  plain_background: ${layer_masks.plain_background}   # no new path where the image shows its plain background (null = the paper)
   background: ${canvas.background}
   device: ${device}
 

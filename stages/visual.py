@@ -122,7 +122,9 @@ class VisualRefinement(Stage):
                  schedule=None, cleanup: bool = True, init_shape: str = "trace", init_radius: float | None = None,
                  udf_distance: float | None = None, xing_weight: float = 0.0, contain_weight: float = 0.0,
                  outline: str = "polygon", fit_tolerance: float = 1.0, split_at_objects: bool = False,
-                 contain_in: str = "segment", device: str = "cpu"):
+                 contain_in: str = "segment", plain_background: float | None = None, device: str = "cpu"):
+        self.plain_background = None if plain_background is None else float(plain_background)
+        self._plain = None  # the input's plain background (H, W) bool, set by run()
         check_outline(outline, fit_tolerance, "visual")
         if contain_in not in ("segment", "structure"):
             raise UserError(f"visual.contain_in must be segment or structure, got {contain_in!r}")
@@ -180,6 +182,11 @@ class VisualRefinement(Stage):
         if self.split_at_objects and len(structure_masks):
             # The front-most structure path at each pixel: the object the pixel shows.
             owner = (len(structure_masks) - 1 - np.argmax(structure_masks[::-1], axis=0)) * structure_masks.any(0)
+        if self._plain is not None:
+            # Where the image shows its plain background, a path of its colour would be a
+            # patch over some other path's overshoot: leave that error to the overshooting
+            # path, which the fidelity loss pulls back.
+            error[self._plain] = 0.0
         regions = error_regions(error, self.bins, count, self.min_region_area * self._area, owner)
         structure_areas = structure_masks.reshape(len(structure_masks), scene.width * scene.height).sum(1)
         for region in regions:
@@ -401,6 +408,12 @@ class VisualRefinement(Stage):
 
         device = torch.device(self.device)
         picture = image["image"]
+        self._plain = None
+        if self.plain_background is not None:
+            from stages.images import plain_background
+
+            plain = plain_background(picture, self.plain_background)
+            self._plain = plain if plain.any() else None
         # The error is taken against the quantised input where the colour stage made one.
         quantised = scene.get("quantised", picture)
         scene = Scene.from_arrays(scene, device=device)

@@ -269,3 +269,27 @@ def test_a_detail_path_stays_inside_its_structure_object():
     assert free > 0.25 and kept < 0.05 and list(owners.values()) == [1]
     with pytest.raises(Exception, match="contain_in"):
         VisualRefinement(num_paths=4, contain_in="elsewhere")
+
+
+def test_no_path_is_added_to_patch_the_plain_background():
+    from vector.raster import render_scene
+
+    truth = simple_scene()
+    truth.paths[0].fill = torch.tensor([1.0, 1.0, 1.0, 1.0])
+    truth.append(square(20, 20, 24), (0.8, 0.2, 0.2, 1.0), layer=1)
+    image = render_scene(truth).detach().numpy()
+    drawn = truth.clone()
+    drawn.paths[1].points = square(14, 14, 36)   # a shape spilling over the white background
+    drawn.freeze()
+    from stages.images import plain_background
+    from vector.raster import scene_masks
+
+    white = plain_background(image, 0.1)
+    patched = {}
+    for plain in (None, 0.1):
+        stage = refinement(plain_background=plain)
+        stage._plain = white if plain is not None else None
+        scene = drawn.clone()
+        stage.add_paths(scene, 6, image, image)
+        patched[plain] = int((scene_masks(scene)[2:].any(0) & white).sum())  # new paths on the background
+    assert patched[None] > 100 and patched[0.1] < 0.2 * patched[None]
