@@ -199,7 +199,7 @@ def html_page(rows: list[dict], folder: Path, out: Path) -> str:
         parts.append(f"<h2>{html.escape(image)}</h2><div>")
         parts.append(f'<figure><img src="{link(members[0]["run"], "input.png")}" alt="input"><figcaption>input</figcaption></figure>')
         for row in members:
-            caption = f"{_label(row)} N={row['num_paths']}<br>MSE {row['mse']:.4f}"
+            caption = f"{_label(row)} N={row['num_paths']}<br>MSE {row['mse']:.2e}"  # vector images reach 1e-5
             if row["vec"] is not None:
                 caption += f" · VeC {100 * row['vec']:.0f}%"
             parts.append(f'<figure><img src="{link(row["run"], "final.png")}" alt="{html.escape(_label(row))}">'
