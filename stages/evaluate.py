@@ -126,6 +126,7 @@ def selection_figures(scene, objects: np.ndarray, visible: np.ndarray, backgroun
     """
     import torch
 
+    from stages.masks import iou
     from vector.edit import object_at
     from vector.raster import render_scene, scene_masks
 
@@ -147,11 +148,6 @@ def selection_figures(scene, objects: np.ndarray, visible: np.ndarray, backgroun
             with torch.no_grad():
                 painted.append(render_scene(edited, background, rule).numpy())
         changed = np.abs(painted[1] - painted[0]).max(-1) >= 0.5
-
-        def iou(a, b):
-            union_ab = (a | b).sum()
-            return float((a & b).sum() / union_ab) if union_ab else 0.0
-
         rows.append({"object": index, "at": [round(float(point[0]), 1), round(float(point[1]), 1)], "paths": len(chosen),
                      "edit_iou": round(iou(changed, seen), 4), "select_iou": round(iou(union, full), 4),
                      "select_precision": round(float((union & full).sum() / union.sum()), 4) if union.any() else 0.0})

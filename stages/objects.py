@@ -118,7 +118,6 @@ class SvgObjects(Stage):
             ET.fromstring(self.text)
         except ET.ParseError as error:
             raise UserError(f"the SVG source {str(path)!r} is not valid XML ({error})") from None
-        self.source, self.image = source, image
 
     def fingerprint(self) -> str:
         return hashlib.sha256(self.text.encode("utf-8")).hexdigest()
