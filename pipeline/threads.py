@@ -11,6 +11,7 @@ in the environment, or an integer ``threads``, wins.
 from __future__ import annotations
 
 import os
+import sys
 
 
 def available_cores() -> int:
@@ -43,23 +44,24 @@ def apply_thread_policy(setting, jobs: int = 1) -> int:
     """
     global _chosen
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-    explicit = os.environ.get("OMP_NUM_THREADS", "")
-    if setting == "auto" and _chosen is None and explicit.isdigit() and int(explicit) >= 1:
-        _chosen = int(explicit)
-    if setting != "auto" or _chosen is None:
-        try:
-            load = os.getloadavg()[0]
-        except (AttributeError, OSError):
-            load = 0.0
-        threads = choose_threads(setting, available_cores(), jobs, load)
-        if setting == "auto":
-            _chosen = threads
-    threads = _chosen if setting == "auto" else threads
+    if setting != "auto":
+        threads = choose_threads(setting, available_cores())
+    else:
+        if _chosen is None:
+            explicit = os.environ.get("OMP_NUM_THREADS", "")
+            _chosen = int(explicit) if explicit.isdigit() and int(explicit) >= 1 else \
+                choose_threads("auto", available_cores(), jobs, _load())
+        threads = _chosen
     os.environ["OMP_NUM_THREADS"] = str(threads)
-    import sys
-
-    if "torch" in sys.modules:
-        torch = sys.modules["torch"]
-        if torch.get_num_threads() != threads:
-            torch.set_num_threads(threads)
+    torch = sys.modules.get("torch")
+    if torch is not None and torch.get_num_threads() != threads:
+        torch.set_num_threads(threads)
     return threads
+
+
+def _load() -> float:
+    """The 1-minute load average: how many cores other processes keep busy."""
+    try:
+        return os.getloadavg()[0]
+    except (AttributeError, OSError):
+        return 0.0
