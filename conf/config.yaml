@@ -96,6 +96,8 @@ visual:
   contain_in: segment       # ... segment: the input's level-0 segments | structure: the structure paths' shapes
   split_at_objects: false   # error regions stop at the structure paths' borders, so a new path starts inside one object
   plain_background: ${layer_masks.plain_background}   # no new path where the image shows its plain background (null = the paper)
+  plateau_tolerance: 0.0    # stop a round's steps once the loss of the last plateau_window steps fell less than this share (0 = the paper's fixed schedule)
+  plateau_window: 10
   background: ${canvas.background}
   device: ${device}
 
@@ -103,6 +105,7 @@ export:
   _target_: stages.export.ExportSvg
   background: ${canvas.background}
   fill_rule: nonzero
+  size: input               # the SVG's width and height: input (the input's own pixels; the canvas is the viewBox) | canvas
 
 # The same figures for every method (stages/evaluate.py). The VeC masks come from
 # evaluation.segmenter (conf/evaluation/segmenter/), a segmentation of the input whatever

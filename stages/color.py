@@ -131,6 +131,7 @@ class MseColour(ColourFit):
     def fit(self, scene, image, quantised, labels, palette):
         import torch
 
+        from vector.optim import Adam
         from vector.raster import composite, scene_coverage
 
         target = torch.as_tensor(image)
@@ -138,7 +139,7 @@ class MseColour(ColourFit):
             cov = scene_coverage(scene)
         rgb = torch.stack([p.fill[:3] for p in scene.paths]).clone().requires_grad_()
         alpha = torch.stack([p.fill[3:] for p in scene.paths])
-        optimizer = torch.optim.Adam([rgb], lr=self.lr, betas=(0.9, 0.9), eps=1e-6)
+        optimizer = Adam([rgb], lr=self.lr, betas=(0.9, 0.9), eps=1e-6)
         white = torch.ones(3)
         for _ in tqdm(range(self.iterations), desc="colour", leave=False, disable=None):
             optimizer.zero_grad()

@@ -74,12 +74,20 @@ show();
 
 
 class ExportSvg(Stage):
-    VERSION = 2
+    """``size``: the SVG's width and height: ``input``, the input's own pixels (the canvas
+    stays its viewBox, so a 4000 x 3000 photo optimised at 512 px gives a 4000 x 3000 SVG),
+    or ``canvas``."""
+
+    VERSION = 3
     LIBRARIES = ("torch", "scikit-image")
 
-    def __init__(self, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero"):
+    def __init__(self, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero", size: str = "input"):
+        from pipeline import UserError
+
+        if size not in ("input", "canvas"):
+            raise UserError(f"export.size must be input or canvas, got {size!r}")
         self.background = tuple(float(c) for c in background)
-        self.fill_rule = fill_rule
+        self.fill_rule, self.size = fill_rule, size
 
     def run(self, scene: dict, image: dict) -> dict:
         import torch
@@ -88,7 +96,11 @@ class ExportSvg(Stage):
         from vector.scene import Scene
         from vector.svg import from_svg, to_svg
 
-        written = to_svg(Scene.from_arrays(scene), self.background, self.fill_rule)
+        scene = Scene.from_arrays(scene)
+        if self.size == "input" and "source_shape" in image:
+            height, width = (int(v) for v in image["source_shape"])
+            scene.display = (width, height)
+        written = to_svg(scene, self.background, self.fill_rule)
         back, _, _ = from_svg(written)
         with torch.no_grad():
             final = render_scene(back, self.background, self.fill_rule).numpy()

@@ -36,6 +36,7 @@ class StructureRefit(Stage):
         import torch
 
         from stages.images import length_scale
+        from vector.optim import Adam
         from vector.raster import composite, coverage
         from vector.scene import Scene
 
@@ -48,7 +49,7 @@ class StructureRefit(Stage):
             fills = torch.stack([p.fill for p in paths.paths])
             points = [p.points.clone().requires_grad_() for p in paths.paths]
             # lr_points is a step in px at 512, like every length in the config.
-            optimizer = torch.optim.Adam(points, lr=self.lr_points * length_scale(image["image"]),
+            optimizer = Adam(points, lr=self.lr_points * length_scale(image["image"]),
                                          betas=self.betas, eps=self.eps)
             for _ in tqdm(range(self.iterations), desc="structure refit", leave=False, disable=None):
                 optimizer.zero_grad()

@@ -63,6 +63,7 @@ class StructureOptimizer(Stage):
     def run(self, scene: dict, layers: dict, image: dict) -> dict:
         import torch
 
+        from vector.optim import Adam
         from vector.raster import composite, coverage
         from vector.scene import Scene
 
@@ -89,7 +90,7 @@ class StructureOptimizer(Stage):
         keep = {layer: [l == layer for l in layer_of] for layer in layer_ids}
         points = [p.points.clone().requires_grad_() for p in scene.paths]
         fills = torch.stack([p.fill for p in scene.paths]).clone().requires_grad_()
-        optimizer = torch.optim.Adam([{"params": points, "lr": self.lr_points},
+        optimizer = Adam([{"params": points, "lr": self.lr_points},
                                       {"params": [fills], "lr": self.lr_colours}], betas=self.betas, eps=self.eps)
         opaque_random = torch.cat([colours, torch.ones(len(scene), 1, device=device)], 1)
         shadow = torch.tensor([[0.0, 0.0, 0.0, self.overlap_alpha]], device=device).expand(len(scene), 4)

@@ -122,7 +122,11 @@ class VisualRefinement(Stage):
                  schedule=None, cleanup: bool = True, init_shape: str = "trace", init_radius: float | None = None,
                  udf_distance: float | None = None, xing_weight: float = 0.0, contain_weight: float = 0.0,
                  outline: str = "polygon", fit_tolerance: float = 1.0, split_at_objects: bool = False,
-                 contain_in: str = "segment", plain_background: float | None = None, device: str = "cpu"):
+                 contain_in: str = "segment", plain_background: float | None = None, plateau_tolerance: float = 0.0,
+                 plateau_window: int = 10, device: str = "cpu"):
+        if plateau_tolerance < 0 or plateau_window < 1:
+            raise UserError("visual.plateau_tolerance must be >= 0 and visual.plateau_window >= 1")
+        self.plateau_tolerance, self.plateau_window = float(plateau_tolerance), int(plateau_window)
         self.plain_background = None if plain_background is None else float(plain_background)
         self._plain = None  # the input's plain background (H, W) bool, set by run()
         check_outline(outline, fit_tolerance, "visual")
@@ -163,12 +167,16 @@ class VisualRefinement(Stage):
 
     # -- pieces of a round ----------------------------------------------------------------
     def _render(self, scene: Scene) -> torch.Tensor:
+        return self._render_paths(scene, scene.paths)
+
+    def _render_paths(self, scene: Scene, paths: list) -> torch.Tensor:
+        """``paths`` of ``scene`` drawn over the background, (H, W, 3), without gradients."""
         import torch
 
         from vector.raster import render_scene
 
         with torch.no_grad():
-            return render_scene(scene, self._bg)
+            return render_scene(scene, self._bg, paths=paths)
 
     def add_paths(self, scene: Scene, count: int, image: np.ndarray, quantised: np.ndarray) -> int:
         """Add up to ``count`` paths at the largest error regions; return how many were added."""
@@ -235,16 +243,32 @@ class VisualRefinement(Stage):
         import torch
 
         from vector.geometry import crossing_penalty
-        from vector.raster import composite, coverage
+        from vector.optim import Adam
+        from vector.raster import composite, coverage, join
 
         movable = [k for k, p in enumerate(scene.paths) if not p.frozen]
         if not movable or steps == 0:
             return []
         points = [p.points if p.frozen else p.points.clone().requires_grad_() for p in scene.paths]
         fixed_fills = torch.stack([p.fill for p in scene.paths])
+        # The frozen paths do not move in here: those behind every movable path are drawn
+        # once into the backdrop, the coverage of the others is computed once and joined
+        # each step with that of the movable paths.
+        first = movable[0]
+        fixed = [k for k in range(first, len(scene)) if scene.paths[k].frozen]
+        with torch.no_grad():
+            backdrop = self._render_paths(scene, scene.paths[:first])
+            fixed_cov = coverage([points[k] for k in fixed], scene.width, scene.height,
+                                 ids=[scene.paths[k].id for k in fixed], contours=[scene.paths[k].contours for k in fixed])
+        picks: list = [None] * len(scene)
+        for j, k in enumerate(fixed):
+            picks[k] = (0, j)
+        for j, k in enumerate(movable):
+            picks[k] = (1, j)
+        moving_ids, moving_contours = [scene.paths[k].id for k in movable], [scene.paths[k].contours for k in movable]
         index = torch.tensor(movable)
         fills = fixed_fills[index].clone().requires_grad_()
-        optimizer = torch.optim.Adam([{"params": [points[k] for k in movable], "lr": self.lr_points},
+        optimizer = Adam([{"params": [points[k] for k in movable], "lr": self.lr_points},
                                       {"params": [fills], "lr": self.lr_colours}], betas=self.betas, eps=self.eps)
         fresh = [k for k, p in enumerate(scene.paths) if p.id in new and not p.frozen]
         outside = self.outside_of_segments(scene, movable) if self.contain_weight else {}
@@ -252,9 +276,10 @@ class VisualRefinement(Stage):
         for _ in tqdm(range(steps), desc=label, leave=False, disable=None):
             optimizer.zero_grad()
             all_fills = fixed_fills.index_put((index,), fills)
-            cov = coverage(points, scene.width, scene.height, ids=[p.id for p in scene.paths],
-                           contours=[p.contours for p in scene.paths])
-            error = (composite(cov, all_fills, self._bg) - target) ** 2
+            moving = coverage([points[k] for k in movable], scene.width, scene.height, ids=moving_ids,
+                              contours=moving_contours)
+            cov = join([fixed_cov, moving], picks)
+            error = (composite(cov, all_fills, backdrop) - target) ** 2
             if self.udf_distance is None:
                 loss = error.mean()
             else:
@@ -278,6 +303,8 @@ class VisualRefinement(Stage):
             with torch.no_grad():
                 fills.clamp_(0.0, 1.0)
             losses.append(loss.item())
+            if self.plateaued(losses):
+                break
         if self.udf_distance is not None:
             self._kept_weight = weight
         with torch.no_grad():
@@ -285,6 +312,16 @@ class VisualRefinement(Stage):
                 scene.paths[k].points = points[k].detach()
                 scene.paths[k].fill = fills[j].detach().clone()
         return losses
+
+    def plateaued(self, losses: list[float]) -> bool:
+        """Whether the loss has stopped moving: the mean of the last ``plateau_window`` steps
+        is less than ``plateau_tolerance`` (relative) below that of the window before. Never
+        with a tolerance of 0, which keeps the paper's fixed schedule."""
+        window = self.plateau_window
+        if self.plateau_tolerance <= 0 or len(losses) < 2 * window:
+            return False
+        before, recent = sum(losses[-2 * window:-window]), sum(losses[-window:])
+        return before - recent <= self.plateau_tolerance * before
 
     def outside_of_segments(self, scene: Scene, movable: list[int]) -> dict:
         """For each movable path (index -> float tensor (H, W), 1 outside): the pixels outside
@@ -438,13 +475,15 @@ class VisualRefinement(Stage):
             added = self.add_paths(scene, wanted, picture, quantised) if wanted > 0 else 0
             new = frozenset(p.id for p in scene.paths if p.id not in before)
             losses = self.optimise(scene, target, self.iterations, f"visual round {round_index}", new)
+            steps = len(losses)
             removed = merged = 0
             if not last and self.cleanup:
                 removed = self.remove_invisible(scene)
                 merged = self.merge_similar(scene)
                 losses += self.optimise(scene, target, self.cleanup_iterations, f"clean-up {round_index}")
             history.append({"round": round_index, "added": added, "removed": removed, "merged": merged,
-                            "paths": len(scene), "loss": round(losses[-1], 6) if losses else None})
+                            "paths": len(scene), "steps": steps, "cleanup_steps": len(losses) - steps,
+                            "loss": round(losses[-1], 6) if losses else None})
             log.info("visual round %d: +%d -%d merged %d -> %d paths", round_index, added, removed, merged, len(scene))
         frozen = [p for p in scene.paths if p.frozen]
         if len(frozen) != len(structure_points) or not all(torch.equal(p.points, q) for p, q in zip(frozen, structure_points)):

@@ -85,8 +85,10 @@ def _check(points: Sequence[torch.Tensor], sizes: list[list[int]], ids: Sequence
             raise ValueError(f"{name}: points must be (3S, 2) with S >= 1 segments, got {tuple(p.shape)}")
         if sum(sizes[k]) != p.shape[0] // 3 or min(sizes[k]) < 1:
             raise ValueError(f"{name}: contour sizes {sizes[k]} do not split its {p.shape[0] // 3} segments")
-        if not torch.isfinite(p).all():
-            raise ValueError(f"{name}: points contain NaN or infinity")
+    # One test for all paths (a test per path costs more than the check is worth each step).
+    if not bool(torch.isfinite(torch.cat([p.detach().reshape(-1) for p in points])).all()):
+        bad = next(k for k, p in enumerate(points) if not torch.isfinite(p).all())
+        raise ValueError(f"path {ids[bad] if ids is not None else bad}: points contain NaN or infinity")
 
 
 def _polylines(points: Sequence[torch.Tensor], sizes: list[list[int]]):
@@ -236,6 +238,27 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
     return Coverage(values, boxes, offset.tolist(), width, height)
 
 
+def join(parts: Sequence[Coverage], picks: Sequence[tuple[int, int] | None]) -> Coverage:
+    """One coverage whose path i is path ``picks[i][1]`` of ``parts[picks[i][0]]``, or is not
+    drawn where ``picks[i]`` is None; the parts share one canvas.
+
+    Lets an optimiser compute the coverage of the paths it does not move once, and join it
+    each step with the coverage of those it moves: compositing and gradients are those of
+    the whole scene.
+    """
+    width, height = parts[0].width, parts[0].height
+    shifts, total = [], 0
+    for part in parts:
+        if (part.width, part.height) != (width, height):
+            raise ValueError("joined coverages must share the canvas")
+        shifts.append(total)
+        total += part.values.shape[0]
+    boxes = [(0, 0, 0, 0) if pick is None else parts[pick[0]].boxes[pick[1]] for pick in picks]
+    offsets = [0 if pick is None else parts[pick[0]].offsets[pick[1]] + shifts[pick[0]] for pick in picks]
+    values = torch.cat([part.values for part in parts if part.values.numel()]) if total else parts[0].values
+    return Coverage(values, boxes, offsets, width, height)
+
+
 class _Over(torch.autograd.Function):
     """Composite coverage blocks back to front over a background, 'over' rule."""
 
@@ -325,7 +348,7 @@ def render(points: Sequence[torch.Tensor], fills: torch.Tensor | Sequence[torch.
 def render_scene(scene, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero", paths=None) -> torch.Tensor:
     """Render a ``vector.scene.Scene`` (or the subset ``paths`` of it) to (H, W, 3)."""
     paths = scene.paths if paths is None else paths
-    fills = torch.stack([p.fill for p in paths]) if paths else torch.zeros(0, 4)
+    fills = torch.stack([p.fill for p in paths]) if paths else torch.zeros(0, 4, device=torch.as_tensor(background).device)
     return render([p.points for p in paths], fills, scene.width, scene.height, background, fill_rule,
                   ids=[p.id for p in paths], contours=[p.contours for p in paths])
 

@@ -43,6 +43,9 @@ class Scene:
     width: int
     height: int
     paths: list[Path] = field(default_factory=list)
+    # The size (width, height) the SVG is shown at, when not the canvas: the canvas is its
+    # viewBox, so a 256 px optimisation of a 4000 px photo is drawn 4000 px wide.
+    display: tuple[int, int] | None = None
 
     def __len__(self) -> int:
         return len(self.paths)

@@ -1,6 +1,7 @@
 """Write a scene as a layered SVG and read SVGs back into scenes.
 
-The SVG's ``viewBox`` is the canvas in pixels. Each layer is a ``<g>`` that Inkscape shows
+The SVG's ``viewBox`` is the canvas in pixels; its width and height are the canvas or the
+size the scene is shown at (``Scene.display``). Each layer is a ``<g>`` that Inkscape shows
 as a layer; each path is ``M P0 C c d P1 ... Z`` with its fill, fill-opacity and an
 explicit fill-rule. The reader takes what this module writes and plain external SVGs made
 of M/L/H/V/C/Z paths (absolute or relative) with flat fills and translate transforms; the
@@ -57,10 +58,14 @@ def layer_label(scene: Scene, layer: int) -> str:
 
 def to_svg(scene: Scene, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero") -> str:
     """The scene as SVG text. ``background`` RGB in [0, 1] (or None for transparent)."""
+    shown_width, shown_height = scene.display or (scene.width, scene.height)
+    # The canvas's sides were rounded to whole pixels: stretch it onto the input exactly,
+    # as the canvas was resampled from it, instead of letterboxing the difference.
+    stretch = ' preserveAspectRatio="none"' if scene.display else ""
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
-        f'<svg xmlns="{SVG_NS}" xmlns:inkscape="{INKSCAPE_NS}" width="{scene.width}" height="{scene.height}" '
-        f'viewBox="0 0 {scene.width} {scene.height}">',
+        f'<svg xmlns="{SVG_NS}" xmlns:inkscape="{INKSCAPE_NS}" width="{shown_width}" height="{shown_height}" '
+        f'viewBox="0 0 {scene.width} {scene.height}"{stretch}>',
     ]
     if background is not None:
         lines.append('  <g id="background" inkscape:groupmode="layer" inkscape:label="background">')
@@ -236,6 +241,16 @@ def _local(tag: str) -> str:
     return tag.rsplit("}", 1)[-1]
 
 
+def _length(text: str | None) -> int | None:
+    """A width or height attribute in pixels ("300", "300px"), or None for other units."""
+    if text is None:
+        return None
+    try:
+        return int(round(float(text.strip().removesuffix("px"))))
+    except ValueError:
+        return None
+
+
 def from_svg(text: str) -> tuple[Scene, tuple[float, float, float] | None, str]:
     """Parse SVG text into (scene, background RGB or None, fill rule).
 
@@ -254,6 +269,9 @@ def from_svg(text: str) -> tuple[Scene, tuple[float, float, float] | None, str]:
     else:
         width, height = float(root.attrib.get("width", 0)), float(root.attrib.get("height", 0))
     scene = Scene(int(round(width)), int(round(height)))
+    shown = (_length(root.attrib.get("width")), _length(root.attrib.get("height")))
+    if view and None not in shown and shown != (scene.width, scene.height):
+        scene.display = shown
     background = None
     rules = set()
     group_layers: dict[int, int] = {}

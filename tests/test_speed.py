@@ -1,0 +1,153 @@
+"""What makes Stage II faster must not change what it computes: the joined frozen coverage,
+the optimiser, the plateau stop; and the SVG written at the input's own size."""
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from shapes import square
+from test_stage2 import refinement, simple_scene
+from vector.optim import Adam
+from vector.raster import composite, coverage, join
+from vector.scene import Scene
+
+
+def _scene_with_a_path_behind_the_structure() -> Scene:
+    scene = simple_scene()  # the frozen backdrop square, then:
+    scene.append(square(30, 30, 20), (0.8, 0.3, 0.1, 1.0), layer=1, frozen=True)
+    scene.append(square(8, 8, 20), (0.2, 0.4, 0.8, 0.9), layer=2, role="visual")
+    scene.insert(1, square(25, 20, 20), (0.1, 0.7, 0.2, 1.0), layer=1, role="visual")  # behind the frozen one
+    return scene
+
+
+def test_joined_coverage_gives_the_gradients_of_the_whole_scene():
+    scene = _scene_with_a_path_behind_the_structure()
+    target = torch.rand(64, 64, 3, generator=torch.Generator().manual_seed(0))
+    fills = torch.stack([p.fill for p in scene.paths])
+    frozen = [k for k, p in enumerate(scene.paths) if p.frozen]
+    movable = [k for k, p in enumerate(scene.paths) if not p.frozen]
+
+    def gradients(joined: bool):
+        points = [p.points if p.frozen else p.points.clone().requires_grad_() for p in scene.paths]
+        if joined:
+            first = movable[0]
+            fixed = [k for k in frozen if k > first]
+            with torch.no_grad():
+                backdrop = composite(coverage([points[k] for k in range(first)], 64, 64), fills[:first], torch.ones(3))
+                fixed_cov = coverage([points[k] for k in fixed], 64, 64)
+            picks = [None] * len(scene)
+            for j, k in enumerate(fixed):
+                picks[k] = (0, j)
+            for j, k in enumerate(movable):
+                picks[k] = (1, j)
+            cov = join([fixed_cov, coverage([points[k] for k in movable], 64, 64)], picks)
+            image = composite(cov, fills, backdrop)
+        else:
+            image = composite(coverage(points, 64, 64), fills, torch.ones(3))
+        ((image - target) ** 2).mean().backward()
+        return image.detach(), [points[k].grad for k in movable]
+
+    whole, whole_grads = gradients(False)
+    parts, part_grads = gradients(True)
+    assert torch.allclose(whole, parts, atol=1e-7)
+    for a, b in zip(whole_grads, part_grads):
+        assert a.abs().sum() > 0 and torch.allclose(a, b, atol=1e-9)
+
+
+def test_stage_two_steps_are_unchanged_by_the_cached_frozen_part():
+    """Optimising the scene above (a visual path behind a frozen one) moves the same points as
+    a plain optimisation of all paths with the frozen ones held still."""
+    scene = _scene_with_a_path_behind_the_structure()
+    target = torch.full((64, 64, 3), 0.5)
+    reference = Scene(64, 64, [p for p in scene.paths])
+    points = [p.points if p.frozen else p.points.clone().requires_grad_() for p in reference.paths]
+    movable = [k for k, p in enumerate(reference.paths) if not p.frozen]
+    fills = torch.stack([p.fill for p in reference.paths])
+    moving_fills = fills[movable].clone().requires_grad_()
+    optimizer = Adam([{"params": [points[k] for k in movable], "lr": 1.0}, {"params": [moving_fills], "lr": 0.01}],
+                     betas=(0.9, 0.9), eps=1e-6)
+    for _ in range(4):
+        optimizer.zero_grad()
+        image = composite(coverage(points, 64, 64), fills.index_put((torch.tensor(movable),), moving_fills), torch.ones(3))
+        ((image - target) ** 2).mean().backward()
+        optimizer.step()
+        with torch.no_grad():
+            moving_fills.clamp_(0.0, 1.0)
+    refinement().optimise(scene, target, 4, "joined")
+    for k in movable:
+        assert torch.allclose(scene.paths[k].points, points[k].detach(), atol=1e-5)
+
+
+def test_adam_matches_torch_optim_to_the_last_bit():
+    torch.manual_seed(0)
+    ours = [torch.randn(6, 2, requires_grad=True), torch.rand(3, 4, requires_grad=True)]
+    theirs = [p.detach().clone().requires_grad_() for p in ours]
+    mine = Adam([{"params": [ours[0]], "lr": 1.0}, {"params": [ours[1]], "lr": 0.01}], betas=(0.9, 0.9), eps=1e-6)
+    reference = torch.optim.Adam([{"params": [theirs[0]], "lr": 1.0}, {"params": [theirs[1]], "lr": 0.01}],
+                                 betas=(0.9, 0.9), eps=1e-6)
+    for _ in range(30):
+        for params, optimizer in ((ours, mine), (theirs, reference)):
+            optimizer.zero_grad()
+            (params[0].sin().sum() + (params[1] ** 3).sum()).backward()
+            optimizer.step()
+    assert all(torch.equal(a, b) for a, b in zip(ours, theirs))
+    with pytest.raises(ValueError, match="learning rate"):
+        Adam([torch.zeros(1, requires_grad=True)])
+
+
+def test_plateau_stop_is_off_at_zero_and_stops_a_flat_loss():
+    scene = simple_scene()
+    scene.append(square(10, 10, 12), (0.2, 0.4, 0.8, 1.0), layer=1, role="visual")
+    from vector.raster import render_scene
+
+    target = render_scene(scene).detach().clone()  # already fitted: the loss stays at 0
+    assert len(refinement(plateau_tolerance=0.0, plateau_window=3).optimise(scene, target, 20, "fixed")) == 20
+    assert len(refinement(plateau_tolerance=0.01, plateau_window=3).optimise(scene, target, 20, "plateau")) == 6
+    stage = refinement(plateau_tolerance=0.01, plateau_window=2)
+    assert not stage.plateaued([4.0, 3.0, 2.0, 1.0])  # falling by half: keeps going
+    assert stage.plateaued([1.0, 1.0, 0.999, 0.999])
+    with pytest.raises(Exception, match="plateau"):
+        refinement(plateau_tolerance=-1)
+
+
+def test_the_svg_is_written_at_the_input_size_and_draws_the_canvas_render(tmp_path):
+    resvg_py = pytest.importorskip("resvg_py")
+    from conftest import FAST, run_pipeline
+
+    picture = np.zeros((90, 150, 3), np.uint8)
+    picture[:] = (230, 220, 200)
+    picture[20:70, 30:80] = (40, 80, 200)
+    yy, xx = np.mgrid[:90, :150]
+    picture[(yy - 45) ** 2 + (xx - 112) ** 2 < 25 ** 2] = (200, 40, 40)
+    path = tmp_path / "wide.png"
+    Image.fromarray(picture).save(path)
+    cache = tmp_path / "cache"
+    shown = tmp_path / "shown"
+    run_pipeline(shown, cache, f"input={path}", *FAST, "canvas.size=64", "num_paths=8")
+    canvas = tmp_path / "canvas"
+    run_pipeline(canvas, cache, f"input={path}", *FAST, "canvas.size=64", "num_paths=8", "export.size=canvas")
+    big_svg = (shown / "final.svg").read_text()
+    assert 'width="150" height="90"' in big_svg and 'viewBox="0 0 64 38"' in big_svg
+    assert 'width="64" height="38"' in (canvas / "final.svg").read_text()
+
+    def draw(svg: str) -> np.ndarray:
+        png = bytes(resvg_py.svg_to_bytes(svg_string=svg))
+        return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), np.float64) / 255.0
+
+    big = draw(big_svg)
+    assert big.shape == (90, 150, 3)
+    # Brought back to the canvas by area averaging, the large drawing is the canvas render.
+    shrunk = np.asarray(Image.fromarray((big * 255).round().astype(np.uint8)).resize((64, 38), Image.BOX),
+                        np.float64) / 255.0
+    mse = np.mean((shrunk - draw((canvas / "final.svg").read_text())) ** 2)
+    assert 10 * np.log10(1 / mse) >= 30
+    # Read back, the scene is in canvas pixels and remembers the size it is shown at.
+    from vector.svg import from_svg, to_svg
+
+    scene, _, _ = from_svg(big_svg)
+    assert (scene.width, scene.height, scene.display) == (64, 38, (150, 90))
+    assert 'width="150" height="90"' in to_svg(scene)
