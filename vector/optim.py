@@ -49,11 +49,18 @@ class Adam:
         correction1 = 1.0 - self.beta1 ** self.steps
         root_correction2 = math.sqrt(1.0 - self.beta2 ** self.steps)
         for group in self.groups:
-            step_size = group["lr"] / correction1
-            for p, m, v in zip(group["params"], group["m"], group["v"]):
-                if p.grad is None:
-                    continue
-                g = p.grad
-                m.lerp_(g, 1.0 - self.beta1)
-                v.mul_(self.beta2).addcmul_(g, g, value=1.0 - self.beta2)
-                p.addcdiv_(m, (v.sqrt() / root_correction2).add_(self.eps), value=-step_size)
+            chosen = [k for k, p in enumerate(group["params"]) if p.grad is not None]
+            if not chosen:
+                continue
+            params = [group["params"][k] for k in chosen]
+            grads = [p.grad for p in params]
+            m = [group["m"][k] for k in chosen]
+            v = [group["v"][k] for k in chosen]
+            # The _foreach_ forms run the same kernels over the whole list in one call.
+            torch._foreach_lerp_(m, grads, 1.0 - self.beta1)
+            torch._foreach_mul_(v, self.beta2)
+            torch._foreach_addcmul_(v, grads, grads, value=1.0 - self.beta2)
+            denominator = torch._foreach_sqrt(v)
+            torch._foreach_div_(denominator, root_correction2)
+            torch._foreach_add_(denominator, self.eps)
+            torch._foreach_addcdiv_(params, m, denominator, value=-group["lr"] / correction1)

@@ -274,7 +274,7 @@ class _Over(torch.autograd.Function):
             a = values[offsets[k]: offsets[k] + h * (w + 1)].view(h, w + 1)[:, :w, None] * alphas[k]
             crop = image[y0:y1, x0:x1]
             below.append(crop.clone())
-            crop.mul_(1.0 - a).add_(a * colours[k])
+            crop.lerp_(colours[k], a)  # crop (1 - a) + a c in one kernel
         ctx.save_for_backward(values, colours, alphas)
         ctx.below, ctx.boxes, ctx.offsets = below, boxes, offsets
         return image
@@ -299,7 +299,7 @@ class _Over(torch.autograd.Function):
             grad_values[start: start + h * (w + 1)].view(h, w + 1)[:, :w] = grad_a * alphas[k]
             grad_alphas[k] = (grad_a * cov).sum()
             grad_colours[k] = (g * a).sum((0, 1))
-            g.mul_(1.0 - a)
+            g.addcmul_(g, a, value=-1.0)  # g (1 - a)
         ctx.below = None
         return grad_values, grad_colours, grad_alphas, grad, None, None
 
