@@ -7,12 +7,13 @@ defaults:
   - evaluation/segmenter: coarse   # the VeC reference masks: coarse | nested | sam
   - _self_
 
-input: null            # image path; null = the bundled sample (data/astronaut.png)
+input: null            # an image, a folder or a glob (a batch: one run folder each, summary.csv); null = the bundled sample (data/astronaut.png)
 num_paths: 128         # N: the total path budget of the SVG
 canvas:
   size: 256            # long side in pixels; the other side follows the aspect ratio
   background: [1.0, 1.0, 1.0]   # RGB in [0, 1] under transparent pixels
 seed: 0
+objective: null        # a figure of metrics.json (mse, select_iou, seconds.total, ...) the run returns (a batch: the mean), for Hydra's sweepers
 device: cpu            # cpu | cuda | cuda:N
 threads: auto          # torch threads: auto = this run's share of the cores (a parallel sweep's jobs split them), or N
 dataset: data          # folder of images for the experiments (conf/experiment/), relative to the working directory
@@ -140,3 +141,17 @@ baselines:
     color_precision: 6
     layer_difference: 16
     mode: spline
+
+hydra:
+  job:
+    name: layervec
+  help:
+    app_name: layervec
+    header: |
+      layervec: raster image in, layered SVG out.
+
+        layervec input=IMAGE|FOLDER|GLOB [num_paths=N] [canvas.size=S] [group=option ...] [key=value ...]
+        layervec -m num_paths=64,128,256          (a sweep; hydra/launcher=joblib runs jobs side by side)
+
+      A folder or a glob is a batch: one run folder per image and summary.csv.
+      objective=METRIC makes a run return that figure, for hydra/sweeper=optuna.

@@ -25,6 +25,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from pipeline.cache import Cache
+from pipeline.code import code_digest
 from pipeline.errors import UserError
 from pipeline.hashing import hash_json
 from pipeline.stage import Artifact, Stage
@@ -111,6 +112,7 @@ class Graph:
             "params": {k: v for k, v in node.params.items() if k not in type(stage).UNKEYED},
             "inputs": {arg: self.nodes[up].key for arg, up in sorted(node.inputs.items())},
             "fingerprint": stage.fingerprint(),
+            "code": code_digest(type(stage).__module__),
         }
         return hash_json(material)
 
@@ -173,6 +175,7 @@ class Graph:
                     "stage": node.name,
                     "target": node.target,
                     "version": type(stage).VERSION,
+                    "code": code_digest(type(stage).__module__),
                     "params": node.params,
                     "inputs": {arg: self.nodes[up].key for arg, up in node.inputs.items()},
                     "libraries": _library_versions(getattr(stage, "LIBRARIES", ())),

@@ -1,0 +1,114 @@
+"""A digest of the code behind a stage, for its cache key.
+
+A stage's key holds the source of its module and of every module of its own project that
+the module imports, directly or through others (imports inside functions count), so that
+changed code never meets results stored by the old code. ``VERSION`` stays for bumps that
+no source change shows (a changed model file, a changed meaning).
+
+The project's modules are those whose top-level package belongs to the same installed
+distribution as the stage's module, or, for code that is not installed (a checkout on the
+path), those that sit in the same folder as the stage's top-level package.
+"""
+from __future__ import annotations
+
+import ast
+import functools
+import hashlib
+import importlib.metadata
+import importlib.util
+import sys
+from pathlib import Path
+
+
+@functools.lru_cache(maxsize=None)
+def _top_level_file(top: str) -> Path | None:
+    module = sys.modules.get(top)
+    origin = getattr(module, "__file__", None) if module is not None else None
+    if origin is None:
+        try:
+            spec = importlib.util.find_spec(top)  # a top-level name: nothing is imported
+        except (ImportError, ValueError):
+            return None
+        origin = spec.origin if spec is not None else None
+    return Path(origin) if origin and origin.endswith(".py") else None
+
+
+def _source_file(name: str) -> Path | None:
+    """The source file of module ``name``, found by its path alone: importing a submodule
+    to ask would import its parents (and torch with them)."""
+    parts = name.split(".")
+    top = _top_level_file(parts[0])
+    if top is None or len(parts) == 1:
+        return top
+    if top.name != "__init__.py":
+        return None  # a plain module has no submodules
+    folder = top.parent.joinpath(*parts[1:])
+    for candidate in (folder.with_suffix(".py"), folder / "__init__.py"):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+@functools.lru_cache(maxsize=None)
+def project_packages(top: str) -> frozenset[str]:
+    """The top-level names that make one project with the top-level package ``top``."""
+    names = {top}
+    source = _top_level_file(top)
+    if source is None:
+        return frozenset(names)
+    if {"site-packages", "dist-packages"} & set(source.parts):
+        owners = importlib.metadata.packages_distributions()
+        distributions = set(owners.get(top, ()))
+        names |= {name for name, dists in owners.items() if distributions & set(dists)}
+    else:
+        folder = source.parent.parent if source.name == "__init__.py" else source.parent
+        names |= {p.name for p in folder.iterdir() if p.is_dir() and (p / "__init__.py").is_file()}
+        names |= {p.stem for p in folder.glob("*.py")}
+    return frozenset(names)
+
+
+def _imports(tree: ast.AST, name: str, is_package: bool) -> set[str]:
+    """Every module that the code of module ``name`` imports (and submodules it names)."""
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                parts = name.split(".")
+                base = parts if is_package else parts[:-1]
+                base = base[: len(base) - (node.level - 1)] if node.level > 1 else base
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ""
+            found.add(module)
+            found |= {f"{module}.{alias.name}" for alias in node.names if alias.name != "*"}
+    return {m for m in found if m}
+
+
+@functools.lru_cache(maxsize=None)
+def code_digest(module_name: str) -> str:
+    """SHA-256 over the sources of ``module_name`` and the project modules it reaches."""
+    packages = project_packages(module_name.split(".")[0])
+    sources: dict[str, bytes] = {}
+    queue = [module_name]
+    while queue:
+        name = queue.pop()
+        if name in sources:
+            continue
+        path = _source_file(name)
+        if path is None:
+            continue
+        data = path.read_bytes()
+        sources[name] = data
+        try:
+            tree = ast.parse(data)
+        except SyntaxError:
+            continue
+        for imported in _imports(tree, name, path.name == "__init__.py"):
+            if imported.split(".")[0] in packages and imported not in sources:
+                queue.append(imported)
+    digest = hashlib.sha256()
+    for name in sorted(sources):
+        digest.update(name.encode() + b"\0" + hashlib.sha256(sources[name]).digest())
+    return digest.hexdigest()

@@ -1,0 +1,182 @@
+"""layervec as an installed tool: the command from anywhere, the Python API, batches,
+tuning sweeps, and cache keys that follow the code."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from conftest import FAST, REPO, blocks_image
+
+import layervec
+from pipeline.code import code_digest, project_packages
+
+TINY = (*FAST, "num_paths=6")
+
+
+def test_the_api_gives_one_svg_for_a_path_a_pil_image_and_an_array(tmp_path, image_file):
+    cache = tmp_path / "cache"
+    from_path = layervec.vectorize(image_file, num_paths=6, canvas_size=32, overrides=FAST, cache_dir=cache)
+    picture = Image.open(image_file)
+    from_pil = layervec.vectorize(picture, num_paths=6, canvas_size=32, overrides=FAST, cache_dir=cache)
+    from_array = layervec.vectorize(np.asarray(picture), num_paths=6, canvas_size=32, overrides=FAST, cache_dir=cache)
+    assert from_path.svg.startswith("<?xml") and from_path.svg == from_pil.svg == from_array.svg
+    assert from_path.metrics["num_paths"] == len(from_path.scene) <= 6
+    assert sum(len(layer.path_ids) for layer in from_path.layers) == len(from_path.scene)
+    assert [layer.index for layer in from_path.layers] == sorted(layer.index for layer in from_path.layers)
+    folder = from_path.save(tmp_path / "saved")
+    assert (folder / "final.svg").read_text() == from_path.svg
+    assert json.loads((folder / "metrics.json").read_text())["mse"] == from_path.metrics["mse"]
+    assert (folder / "final.png").is_file() and (folder / "lineage.json").is_file()
+
+
+def test_the_api_raises_a_one_line_user_error(tmp_path):
+    with pytest.raises(layervec.UserError, match="does not exist") as missing:
+        layervec.vectorize(tmp_path / "nothing.png", cache_dir=tmp_path / "cache")
+    assert "\n" not in str(missing.value)
+    with pytest.raises(layervec.UserError, match="shape"):
+        layervec.vectorize(np.zeros((8, 8)), cache_dir=tmp_path / "cache")
+    with pytest.raises(layervec.UserError):
+        layervec.vectorize(blocks_image(), overrides=["simplifier=nonsense"], cache_dir=tmp_path / "cache")
+
+
+def test_the_api_gives_the_cli_svg(tmp_path, image_file):
+    from conftest import run_cli
+
+    cache = tmp_path / "cache"
+    out = tmp_path / "cli"
+    result = run_cli(f"input={image_file}", *TINY, f"hydra.run.dir={out}", cache=cache)
+    assert result.returncode == 0, result.stderr
+    api = layervec.vectorize(image_file, num_paths=6, canvas_size=32, overrides=FAST, cache_dir=tmp_path / "other")
+    assert api.svg == (out / "final.svg").read_text()
+
+
+def _layervec(*args: str, cwd: Path, cache: Path) -> subprocess.CompletedProcess:
+    command = shutil.which("layervec")
+    if command is None:
+        pytest.skip("the layervec command is not installed (pip install -e .)")
+    env = dict(os.environ, LAYERVEC_CACHE_DIR=str(cache))
+    return subprocess.run([command, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+
+
+def test_a_batch_does_every_readable_image_and_fails_at_the_end(tmp_path):
+    folder = tmp_path / "images"
+    folder.mkdir()
+    for seed in (1, 2):
+        Image.fromarray(blocks_image(40, seed)).save(folder / f"icon{seed}.png")
+    (folder / "broken.png").write_bytes(b"not a picture")
+    (folder / "notes.txt").write_text("not an image: left alone")
+    out = tmp_path / "batch"
+    result = _layervec(f"input={folder}", *TINY, "objective=mse", f"hydra.run.dir={out}", cwd=tmp_path,
+                       cache=tmp_path / "cache")
+    assert result.returncode == 2
+    errors = [line for line in result.stderr.splitlines() if line.startswith("error:")]
+    assert errors[0].startswith("error: broken.png: ") and "not a readable image" in errors[0]
+    assert errors[-1].startswith("error: 1 of 3 images failed") and len(errors) == 2
+    assert "vectorizing" in result.stderr  # the progress bar
+    for name in ("icon1", "icon2"):
+        assert (out / name / "final.svg").is_file() and (out / name / "metrics.json").is_file()
+    assert not (out / "broken").exists()
+    rows = list(csv.DictReader((out / "summary.csv").open()))
+    assert [(Path(r["image"]).name, r["status"]) for r in rows] == [
+        ("broken.png", "failed"), ("icon1.png", "done"), ("icon2.png", "done")]
+    assert float(rows[1]["mse"]) == json.loads((out / "icon1" / "metrics.json").read_text())["mse"]
+
+
+def test_the_command_runs_from_outside_the_checkout(tmp_path, image_file):
+    result = _layervec(f"input={image_file}", *TINY, cwd=tmp_path, cache=tmp_path / "cache")
+    assert result.returncode == 0, result.stderr
+    written = Path(result.stdout.strip().splitlines()[-1])
+    assert written.name == "final.svg" and written.is_file() and tmp_path in written.parents
+    help_text = _layervec("--help", cwd=tmp_path, cache=tmp_path / "cache").stdout
+    assert "simplifier: " in help_text and "segmenter: " in help_text and help_text.startswith("layervec")
+    bad = _layervec("num_paths=0", cwd=tmp_path, cache=tmp_path / "cache")
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_an_optuna_sweep_returns_the_objective_and_its_best_parameters(tmp_path, image_file):
+    pytest.importorskip("hydra_plugins.hydra_optuna_sweeper")
+    sweep = tmp_path / "tune"
+    result = _layervec("-m", "hydra/sweeper=optuna", "hydra.sweeper.n_trials=2", "hydra.sweeper.direction=minimize",
+                       "hydra.sweeper.sampler.seed=0", "visual.lr_colours=interval(0.005,0.05)", f"input={image_file}",
+                       *TINY, "objective=mse", f"hydra.sweep.dir={sweep}", cwd=tmp_path, cache=tmp_path / "cache")
+    assert result.returncode == 0, result.stderr
+    import yaml
+
+    best = yaml.safe_load((sweep / "optimization_results.yaml").read_text())
+    assert set(best["best_params"]) == {"visual.lr_colours"} and 0.005 <= best["best_params"]["visual.lr_colours"] <= 0.05
+    trials = [json.loads((sweep / str(n) / "metrics.json").read_text())["mse"] for n in (0, 1)]
+    assert best["best_value"] == pytest.approx(min(trials))
+
+
+def _write_project(root: Path, helper: str = "SCALE = 1", other: str = "X = 1") -> None:
+    (root / "alpha").mkdir(exist_ok=True)
+    (root / "beta").mkdir(exist_ok=True)
+    (root / "alpha" / "__init__.py").write_text("")
+    (root / "beta" / "__init__.py").write_text("")
+    (root / "alpha" / "stage.py").write_text(textwrap.dedent("""\
+        from alpha import helper
+        import numpy
+
+        def run():
+            from beta.tools import twice  # an import inside a function counts too
+            return twice(helper.SCALE)
+        """))
+    (root / "alpha" / "helper.py").write_text(helper + "\n")
+    (root / "beta" / "tools.py").write_text("def twice(x):\n    return 2 * x\n")
+    (root / "alpha" / "unrelated.py").write_text(other + "\n")
+
+
+def test_the_code_digest_follows_the_modules_a_stage_imports(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(tmp_path))
+
+    def digest():
+        code_digest.cache_clear()
+        project_packages.cache_clear()
+        for name in [m for m in sys.modules if m.split(".")[0] in ("alpha", "beta")]:
+            del sys.modules[name]
+        return code_digest("alpha.stage")
+
+    _write_project(tmp_path)
+    first = digest()
+    assert project_packages("alpha") >= {"alpha", "beta"}
+    _write_project(tmp_path, other="X = 2")
+    assert digest() == first  # a module the stage never imports
+    _write_project(tmp_path, helper="SCALE = 2")
+    changed_helper = digest()
+    assert changed_helper != first
+    (tmp_path / "beta" / "tools.py").write_text("def twice(x):\n    return x + x\n")
+    assert digest() != changed_helper  # reached only through the import inside run()
+
+
+def test_an_edited_stage_recomputes_it_and_its_dependants_only(tmp_path, image_file, monkeypatch):
+    from conftest import run_pipeline
+    import pipeline.code
+
+    cache = tmp_path / "cache"
+    args = (f"input={image_file}", *TINY)
+    run_pipeline(tmp_path / "a", cache, *args)
+    real = pipeline.code.code_digest
+
+    def edited(module: str) -> str:  # as if stages/color.py had been changed
+        return real(module) + ("-edited" if module == "stages.color" else "")
+
+    monkeypatch.setattr(pipeline.code, "code_digest", edited)
+    import pipeline.graph
+
+    monkeypatch.setattr(pipeline.graph, "code_digest", edited)
+    run_pipeline(tmp_path / "b", cache, *args)
+    lineage = json.loads((tmp_path / "b" / "lineage.json").read_text())
+    status = {name: record["status"] for name, record in lineage.items()}
+    assert status["color"] == "computed"
+    assert all(status[n] == "hit" for n in ("load", "simplify", "segment", "layer_masks", "init_paths", "structure"))
+    assert all(status[n] == "computed" for n in ("refit", "visual", "export", "evaluate"))
