@@ -2,8 +2,7 @@
 installed ``layervec`` command (``layervec/app.py``)."""
 import sys
 
-from layervec.app import *  # noqa: F401,F403  (the tests and benchmarks use run.execute and friends)
-from layervec.app import _images_in, _sweep_jobs, cli  # noqa: F401
+from layervec.app import cli, execute, register_resolvers  # noqa: F401  (the benchmarks and tests call these)
 
 if __name__ == "__main__":
     sys.exit(cli())

@@ -79,7 +79,7 @@ visual:
   cleanup_iterations: 50    # more steps after each clean-up
   error_threshold: 0.025    # per-pixel squared error below this needs no path
   bins: 137                 # quantile bins of the error
-  min_region_area: 4.0      # smallest error region that gets a path, px at 512
+  min_region_area: 1.0      # smallest error region that gets a path: px at 512, scaled with the canvas side (at least 1 px)
   epsilon: ${init_paths.epsilon}
   bridge_width: ${init_paths.bridge_width}
   outline: ${init_paths.outline}

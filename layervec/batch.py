@@ -37,7 +37,8 @@ def batch_inputs(value) -> list[Path] | None:
     else:
         return None
     if not files:
-        raise UserError(f"input {text!r} holds no image ({', '.join(IMAGE_SUFFIXES)})")
+        kind = "a directory" if path.is_dir() else "a pattern"
+        raise UserError(f"input {text!r} is {kind} that holds no image ({', '.join(IMAGE_SUFFIXES)})")
     return sorted(p.absolute() for p in files)
 
 

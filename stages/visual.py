@@ -115,7 +115,7 @@ class VisualRefinement(Stage):
 
     def __init__(self, num_paths: int, rounds: int = 5, add_fraction: float = 0.6, iterations: int = 100,
                  cleanup_iterations: int = 50, error_threshold: float = 0.025, bins: int = 137,
-                 min_region_area: float = 4.0, epsilon: float = 5.0, bridge_width: float = 3.0,
+                 min_region_area: float = 1.0, epsilon: float = 5.0, bridge_width: float = 3.0,
                  insert_cover: float = 0.7, insert_area_ratio: float = 1.1, remove_threshold: float = 7.0,
                  merge_min_overlap: float = 3.0, merge_colour_distance: float = 0.1, lr_points: float = 1.0,
                  lr_colours: float = 0.01, betas=(0.9, 0.9), eps: float = 1e-6, background=(1.0, 1.0, 1.0),
@@ -195,7 +195,11 @@ class VisualRefinement(Stage):
             # patch over some other path's overshoot: leave that error to the overshooting
             # path, which the fidelity loss pulls back.
             error[self._plain] = 0.0
-        regions = error_regions(error, self.bins, count, self.min_region_area * self._area, owner)
+        # Scaled with the canvas side, not its area: the error left after the structure is
+        # mostly slivers along edges, of a width in pixels that does not grow with the
+        # canvas, so their area grows with the side. Scaled by the area, a 512 px canvas
+        # found no region left to place a path in long before the budget was spent.
+        regions = error_regions(error, self.bins, count, self.min_region_area * self._scale, owner)
         structure_areas = structure_masks.reshape(len(structure_masks), scene.width * scene.height).sum(1)
         for region in regions:
             points = self.new_path(region)

@@ -80,11 +80,11 @@ def test_every_experiment_composes(experiment, tmp_path):
 
 
 def test_live_steps_share_the_budget():
-    import run
+    from layervec.app import _live_steps
 
-    assert run._live_steps(750, 128, [8, 8, 16, 32, 64, 128]) == 150  # 5 blocks
-    assert run._live_steps(750, 256, [8, 8, 16, 32, 64, 128]) == 125  # 6 blocks
-    assert run._live_steps(750, 512, [8, 8, 16, 32, 64, 128]) == 93   # 8 blocks, the last size repeats
+    assert _live_steps(750, 128, [8, 8, 16, 32, 64, 128]) == 150  # 5 blocks
+    assert _live_steps(750, 256, [8, 8, 16, 32, 64, 128]) == 125  # 6 blocks
+    assert _live_steps(750, 512, [8, 8, 16, 32, 64, 128]) == 93   # 8 blocks, the last size repeats
 
 
 def test_experiment_end_to_end_and_report(tmp_path):

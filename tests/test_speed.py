@@ -151,3 +151,27 @@ def test_the_svg_is_written_at_the_input_size_and_draws_the_canvas_render(tmp_pa
     scene, _, _ = from_svg(big_svg)
     assert (scene.width, scene.height, scene.display) == (64, 38, (150, 90))
     assert 'width="150" height="90"' in to_svg(scene)
+
+
+def _discs(size: int) -> np.ndarray:
+    """Five discs with a dark stripe each, drawn at ``size`` px: one picture at any scale."""
+    yy, xx = np.mgrid[:size, :size] / size
+    picture = np.empty((size, size, 3))
+    picture[:] = (0.95, 0.95, 0.92)
+    for cx, cy, r, colour in [(0.3, 0.3, 0.18, (0.8, 0.2, 0.2)), (0.7, 0.35, 0.12, (0.2, 0.5, 0.8)),
+                              (0.5, 0.72, 0.2, (0.2, 0.7, 0.3)), (0.2, 0.75, 0.08, (0.9, 0.7, 0.1)),
+                              (0.8, 0.8, 0.1, (0.5, 0.2, 0.6))]:
+        inside = (xx - cx) ** 2 + (yy - cy) ** 2 < r * r
+        picture[inside] = colour
+        picture[inside & (np.abs(yy - cy) < 0.15 * r)] = np.array(colour) * 0.5
+    return (picture * 255).astype(np.uint8)
+
+
+def test_stage_two_uses_the_same_paths_at_128_256_and_512_px(tmp_path):
+    from conftest import FAST, run_pipeline
+
+    path = tmp_path / "discs.png"
+    Image.fromarray(_discs(512)).save(path)
+    counts = {size: run_pipeline(tmp_path / str(size), tmp_path / "cache", f"input={path}", *FAST,
+                                 f"canvas.size={size}", "num_paths=40")["num_paths"] for size in (128, 256, 512)}
+    assert set(counts.values()) == {40}, counts
