@@ -20,7 +20,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 IMAGES = ["astronaut", "chelsea", "coffee", "robot", "butterfly", "icecream", "house"]
-STAGES = ["load", "simplify", "segment", "layer_masks", "init_paths", "structure", "color", "visual", "export"]
+STAGES = ["load", "simplify", "segment", "layer_masks", "init_paths", "structure", "color", "refit", "visual", "export"]
 
 
 def timed_run(arguments: list[str], cache: Path) -> tuple[float, float, int]:
@@ -43,8 +43,8 @@ def main() -> None:
     parser.add_argument("overrides", nargs="*", help="extra config overrides, key=value")
     args = parser.parse_args()
     rows = []
-    print("| image | N | " + " | ".join(STAGES) + " | cold s | cached s | peak MB | MSE | PSNR | SSIM | paths |")
-    print("|" + "---|" * (len(STAGES) + 9))
+    print("| image | N | " + " | ".join(STAGES) + " | visual steps | ms/step | cold s | cached s | peak MB | MSE | PSNR | SSIM | VeC | paths |")
+    print("|" + "---|" * (len(STAGES) + 12))
     with tempfile.TemporaryDirectory() as scratch:
         for paths in args.paths:
             for image in args.images:
@@ -59,15 +59,29 @@ def main() -> None:
                 seconds = json.loads((out / "metrics.json").read_text())["seconds"]
                 cached, _, _ = timed_run(arguments, cache)
                 metrics = json.loads((out / "metrics.json").read_text())
+                # Stage II's steps (fidelity and clean-up) and the mean cost of one, clean-ups and
+                # path placement included.
+                steps = sum(r.get("steps", 0) + r.get("cleanup_steps", 0) for r in metrics.get("visual_rounds", []))
+                per_step = 1000.0 * seconds.get("visual", 0.0) / steps if steps else float("nan")
                 row = {"image": image, "num_paths": paths, "stage_seconds": {s: seconds.get(s) for s in STAGES},
                        "cold_s": round(cold, 2), "cached_s": round(cached, 2), "peak_mb": round(peak, 1),
                        "mse": metrics["mse"], "psnr": metrics["psnr"], "ssim": metrics["ssim"],
-                       "paths": metrics["num_paths"]}
+                       "vec": metrics.get("vec"), "paths": metrics["num_paths"], "visual_steps": steps,
+                       "visual_ms_per_step": round(per_step, 2)}
                 rows.append(row)
                 stage_cells = " | ".join(f"{seconds.get(s, 0):.2f}" for s in STAGES)
-                print(f"| {image} | {paths} | {stage_cells} | {row['cold_s']:.1f} | {row['cached_s']:.2f} | "
-                      f"{row['peak_mb']:.0f} | {row['mse']:.5f} | {row['psnr']:.2f} | {row['ssim']:.3f} | {row['paths']} |",
+                vec = f"{row['vec']:.3f}" if isinstance(row["vec"], (int, float)) else "-"
+                print(f"| {image} | {paths} | {stage_cells} | {steps} | {per_step:.1f} | {row['cold_s']:.1f} | {row['cached_s']:.2f} | "
+                      f"{row['peak_mb']:.0f} | {row['mse']:.5f} | {row['psnr']:.2f} | {row['ssim']:.3f} | {vec} | {row['paths']} |",
                       flush=True)
+    for paths in args.paths:
+        chosen = [r for r in rows if r["num_paths"] == paths]
+        if chosen:
+            mean = lambda key: sum(r[key] for r in chosen) / len(chosen)  # noqa: E731
+            vecs = [r["vec"] for r in chosen if isinstance(r["vec"], (int, float))]
+            print(f"mean of {len(chosen)} images at {paths} paths: cold {mean('cold_s'):.1f} s, cached "
+                  f"{mean('cached_s'):.2f} s, peak {max(r['peak_mb'] for r in chosen):.0f} MB, MSE {mean('mse'):.5f}, "
+                  f"VeC {sum(vecs) / max(1, len(vecs)):.3f}, Stage II {mean('visual_ms_per_step'):.1f} ms/step")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
 

@@ -30,6 +30,11 @@ over pixels and channels, at 512 x 512, scaled by area) are removed; two visual 
 overlapping on at least ``merge_min_overlap`` pixels with RGBA fills within
 ``merge_colour_distance`` (L1) are merged into one traced path on top; then
 ``cleanup_iterations`` more steps. Lengths are pixels at 512 px, scaled to the canvas.
+
+``skip_after_idle`` (not in the paper): a middle round whose clean-up kept less than this
+share of the paths it added shows that no error region is left that a path survives on;
+the remaining middle rounds, which would add and remove as many, are skipped and the last
+round follows. ``plateau_tolerance`` ends a round's steps once the loss stops falling.
 """
 from __future__ import annotations
 
@@ -123,7 +128,10 @@ class VisualRefinement(Stage):
                  udf_distance: float | None = None, xing_weight: float = 0.0, contain_weight: float = 0.0,
                  outline: str = "polygon", fit_tolerance: float = 1.0, split_at_objects: bool = False,
                  contain_in: str = "segment", plain_background: float | None = None, plateau_tolerance: float = 0.0,
-                 plateau_window: int = 10, device: str = "cpu"):
+                 plateau_window: int = 10, skip_after_idle: float = 0.0, device: str = "cpu"):
+        if not 0 <= skip_after_idle <= 1:
+            raise UserError(f"visual.skip_after_idle must be in [0, 1], got {skip_after_idle!r}")
+        self.skip_after_idle = float(skip_after_idle)
         if plateau_tolerance < 0 or plateau_window < 1:
             raise UserError("visual.plateau_tolerance must be >= 0 and visual.plateau_window >= 1")
         self.plateau_tolerance, self.plateau_window = float(plateau_tolerance), int(plateau_window)
@@ -468,9 +476,12 @@ class VisualRefinement(Stage):
         history = []
         blocks = self.blocks(len(scene))
         rounds = len(blocks) if blocks is not None else self.rounds
+        idle = False  # a middle round kept (almost) none of its paths: go to the last
         for round_index in range(rounds):
             missing = self.num_paths - len(scene)
             last = round_index == rounds - 1
+            if idle and not last:
+                continue
             if blocks is not None:
                 wanted = min(blocks[round_index], missing)
             else:
@@ -485,6 +496,8 @@ class VisualRefinement(Stage):
                 removed = self.remove_invisible(scene)
                 merged = self.merge_similar(scene)
                 losses += self.optimise(scene, target, self.cleanup_iterations, f"clean-up {round_index}")
+            kept = len(scene) - len(before)
+            idle = blocks is None and not last and added > 0 and kept < self.skip_after_idle * added
             history.append({"round": round_index, "added": added, "removed": removed, "merged": merged,
                             "paths": len(scene), "steps": steps, "cleanup_steps": len(losses) - steps,
                             "loss": round(losses[-1], 6) if losses else None})

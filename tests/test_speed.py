@@ -10,6 +10,7 @@ import torch
 from PIL import Image
 
 from shapes import square
+from stages.visual import VisualRefinement
 from test_stage2 import refinement, simple_scene
 from vector.optim import Adam
 from vector.raster import composite, coverage, join
@@ -175,3 +176,30 @@ def test_stage_two_uses_the_same_paths_at_128_256_and_512_px(tmp_path):
     counts = {size: run_pipeline(tmp_path / str(size), tmp_path / "cache", f"input={path}", *FAST,
                                  f"canvas.size={size}", "num_paths=40")["num_paths"] for size in (128, 256, 512)}
     assert set(counts.values()) == {40}, counts
+
+
+def test_middle_rounds_that_keep_nothing_skip_to_the_last(monkeypatch):
+    from vector.raster import render_scene
+
+    scene = simple_scene()
+    picture = render_scene(scene).detach().numpy().copy()
+    picture[10:20, 10:20] = (0.1, 0.2, 0.7)
+    picture[40:50, 30:44] = (0.7, 0.2, 0.1)
+
+    def rounds(share):
+        stage = VisualRefinement(num_paths=12, rounds=5, iterations=2, cleanup_iterations=1, skip_after_idle=share)
+
+        def remove_all_detail(scene):  # as on an image that is already done
+            count = len(scene.paths)
+            scene.paths = [p for p in scene.paths if p.frozen]
+            return count - len(scene.paths)
+
+        monkeypatch.setattr(stage, "remove_invisible", remove_all_detail)
+        result = stage.run(scene=simple_scene().to_arrays(), image={"image": picture.astype(np.float32)})
+        return [r["round"] for r in result["rounds"]], len(result["scene_ids"])
+
+    assert rounds(0.0) == ([0, 1, 2, 3, 4], rounds(0.0)[1])
+    done, count = rounds(0.05)
+    assert done == [0, 4] and count > 1  # the last round still adds its paths
+    with pytest.raises(Exception, match="skip_after_idle"):
+        VisualRefinement(num_paths=4, skip_after_idle=2)
