@@ -175,16 +175,12 @@ class VisualRefinement(Stage):
 
     # -- pieces of a round ----------------------------------------------------------------
     def _render(self, scene: Scene) -> torch.Tensor:
-        return self._render_paths(scene, scene.paths)
-
-    def _render_paths(self, scene: Scene, paths: list) -> torch.Tensor:
-        """``paths`` of ``scene`` drawn over the background, (H, W, 3), without gradients."""
         import torch
 
         from vector.raster import render_scene
 
         with torch.no_grad():
-            return render_scene(scene, self._bg, paths=paths)
+            return render_scene(scene, self._bg)
 
     def add_paths(self, scene: Scene, count: int, image: np.ndarray, quantised: np.ndarray) -> int:
         """Add up to ``count`` paths at the largest error regions; return how many were added."""
@@ -256,28 +252,16 @@ class VisualRefinement(Stage):
 
         from vector.geometry import crossing_penalty
         from vector.optim import Adam
-        from vector.raster import composite, coverage, join
+        from vector.raster import FrozenPart, composite
 
         movable = [k for k, p in enumerate(scene.paths) if not p.frozen]
         if not movable or steps == 0:
             return []
         points = [p.points if p.frozen else p.points.clone().requires_grad_() for p in scene.paths]
         fixed_fills = torch.stack([p.fill for p in scene.paths])
-        # The frozen paths do not move in here: those behind every movable path are drawn
-        # once into the backdrop, the coverage of the others is computed once and joined
-        # each step with that of the movable paths.
-        first = movable[0]
-        fixed = [k for k in range(first, len(scene)) if scene.paths[k].frozen]
-        with torch.no_grad():
-            backdrop = self._render_paths(scene, scene.paths[:first])
-            fixed_cov = coverage([points[k] for k in fixed], scene.width, scene.height,
-                                 ids=[scene.paths[k].id for k in fixed], contours=[scene.paths[k].contours for k in fixed])
-        picks: list = [None] * len(scene)
-        for j, k in enumerate(fixed):
-            picks[k] = (0, j)
-        for j, k in enumerate(movable):
-            picks[k] = (1, j)
-        moving_ids, moving_contours = [scene.paths[k].id for k in movable], [scene.paths[k].contours for k in movable]
+        # The frozen paths do not move in here: drawn or covered once, not once a step.
+        frozen = FrozenPart(points, fixed_fills, [not p.frozen for p in scene.paths], scene.width, scene.height,
+                            self._bg, [p.contours for p in scene.paths], [p.id for p in scene.paths])
         index = torch.tensor(movable)
         fills = fixed_fills[index].clone().requires_grad_()
         optimizer = Adam([{"params": [points[k] for k in movable], "lr": self.lr_points},
@@ -288,10 +272,8 @@ class VisualRefinement(Stage):
         for _ in tqdm(range(steps), desc=label, leave=False, disable=None):
             optimizer.zero_grad()
             all_fills = fixed_fills.index_put((index,), fills)
-            moving = coverage([points[k] for k in movable], scene.width, scene.height, ids=moving_ids,
-                              contours=moving_contours)
-            cov = join([fixed_cov, moving], picks)
-            error = (composite(cov, all_fills, backdrop) - target) ** 2
+            cov = frozen.coverage([points[k] for k in movable])
+            error = (composite(cov, all_fills, frozen.backdrop) - target) ** 2
             if self.udf_distance is None:
                 loss = error.mean()
             else:

@@ -13,7 +13,7 @@ from shapes import square
 from stages.visual import VisualRefinement
 from test_stage2 import refinement, simple_scene
 from vector.optim import Adam
-from vector.raster import composite, coverage, join
+from vector.raster import FrozenPart, composite, coverage
 from vector.scene import Scene
 
 
@@ -29,24 +29,14 @@ def test_joined_coverage_gives_the_gradients_of_the_whole_scene():
     scene = _scene_with_a_path_behind_the_structure()
     target = torch.rand(64, 64, 3, generator=torch.Generator().manual_seed(0))
     fills = torch.stack([p.fill for p in scene.paths])
-    frozen = [k for k, p in enumerate(scene.paths) if p.frozen]
     movable = [k for k, p in enumerate(scene.paths) if not p.frozen]
 
     def gradients(joined: bool):
         points = [p.points if p.frozen else p.points.clone().requires_grad_() for p in scene.paths]
         if joined:
-            first = movable[0]
-            fixed = [k for k in frozen if k > first]
-            with torch.no_grad():
-                backdrop = composite(coverage([points[k] for k in range(first)], 64, 64), fills[:first], torch.ones(3))
-                fixed_cov = coverage([points[k] for k in fixed], 64, 64)
-            picks = [None] * len(scene)
-            for j, k in enumerate(fixed):
-                picks[k] = (0, j)
-            for j, k in enumerate(movable):
-                picks[k] = (1, j)
-            cov = join([fixed_cov, coverage([points[k] for k in movable], 64, 64)], picks)
-            image = composite(cov, fills, backdrop)
+            frozen = FrozenPart(points, fills, [k in movable for k in range(len(scene))], 64, 64, torch.ones(3))
+            assert frozen.moving == movable
+            image = composite(frozen.coverage([points[k] for k in movable]), fills, frozen.backdrop)
         else:
             image = composite(coverage(points, 64, 64), fills, torch.ones(3))
         ((image - target) ** 2).mean().backward()

@@ -259,6 +259,43 @@ def join(parts: Sequence[Coverage], picks: Sequence[tuple[int, int] | None]) -> 
     return Coverage(values, boxes, offsets, width, height)
 
 
+class FrozenPart:
+    """The paths an optimiser does not move, prepared once for many steps.
+
+    ``points`` (per path (3S, 2), pixels), ``fills`` (P, 4) and ``moving`` (per path, bool)
+    describe the whole scene, back to front. The frozen paths behind every moving one are
+    drawn into ``backdrop`` (H, W, 3) over ``background``; the coverage of the other frozen
+    paths is kept. ``coverage(moving_points)`` then gives each step the coverage of the
+    whole scene (frozen paths behind the backdrop not drawn again) to composite over the
+    backdrop, with the gradients of a full render.
+    """
+
+    def __init__(self, points: Sequence[torch.Tensor], fills: torch.Tensor, moving: Sequence[bool], width: int,
+                 height: int, background, contours: Sequence | None = None, ids: Sequence | None = None):
+        contours = list(contours) if contours is not None else [None] * len(points)
+        ids = list(ids) if ids is not None else list(range(len(points)))
+        self.moving = [k for k, flag in enumerate(moving) if flag]
+        first = self.moving[0] if self.moving else len(points)
+        fixed = [k for k in range(first, len(points)) if not moving[k]]
+        with torch.no_grad():
+            behind = coverage(list(points[:first]), width, height, ids=ids[:first], contours=contours[:first])
+            self.backdrop = composite(behind, fills[:first], background)
+            self._fixed = coverage([points[k] for k in fixed], width, height, ids=[ids[k] for k in fixed],
+                                   contours=[contours[k] for k in fixed])
+        self._picks: list = [None] * len(points)
+        for j, k in enumerate(fixed):
+            self._picks[k] = (0, j)
+        for j, k in enumerate(self.moving):
+            self._picks[k] = (1, j)
+        self._ids, self._contours = [ids[k] for k in self.moving], [contours[k] for k in self.moving]
+        self.width, self.height = width, height
+
+    def coverage(self, moving_points: Sequence[torch.Tensor]) -> Coverage:
+        """The scene's coverage with the moving paths at ``moving_points`` (in their order)."""
+        moved = coverage(list(moving_points), self.width, self.height, ids=self._ids, contours=self._contours)
+        return join([self._fixed, moved], self._picks)
+
+
 class _Over(torch.autograd.Function):
     """Composite coverage blocks back to front over a background, 'over' rule."""
 
