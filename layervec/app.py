@@ -33,6 +33,13 @@ log = logging.getLogger("layervec")
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".tif", ".tiff")
 
 
+def image_files(folder: Path) -> list[Path]:
+    """The image files of ``folder`` by their suffix, sorted (none when it is not a folder)."""
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+
+
 def _images_in(folder, with_source: bool = False) -> str:
     """The image files of ``folder`` (only those with an SVG source of the same name beside
     them when ``with_source``), comma-separated, as a sweep over ``input``."""
@@ -41,7 +48,7 @@ def _images_in(folder, with_source: bool = False) -> str:
         # The bundled data/ from anywhere: the development set in a checkout, the sample in
         # an installed copy.
         path = (CHECKOUT or PACKAGE) / path
-    files = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES) if path.is_dir() else []
+    files = image_files(path)
     if with_source:
         files = [p for p in files if p.with_suffix(".svg").is_file()]
     if not files:

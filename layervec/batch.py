@@ -24,16 +24,17 @@ def batch_inputs(value) -> list[Path] | None:
     """The image files that ``input`` names when it is a folder or a glob, sorted; None
     when it names one file (or nothing: the bundled sample). Raises ``UserError`` when a
     folder or glob holds no image."""
-    from layervec.app import IMAGE_SUFFIXES
+    from layervec.app import IMAGE_SUFFIXES, image_files
 
     if value is None:
         return None
     text = str(value)
     path = Path(text).expanduser()
     if path.is_dir():
-        files = [p for p in path.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES]
+        files = image_files(path)
     elif any(c in text for c in GLOB_CHARACTERS) and not path.exists():
-        files = [Path(p) for p in glob.glob(str(path), recursive=True) if Path(p).is_file()]
+        files = [Path(p) for p in glob.glob(str(path), recursive=True)
+                 if Path(p).is_file() and Path(p).suffix.lower() in IMAGE_SUFFIXES]
     else:
         return None
     if not files:

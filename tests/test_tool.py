@@ -180,3 +180,20 @@ def test_an_edited_stage_recomputes_it_and_its_dependants_only(tmp_path, image_f
     assert status["color"] == "computed"
     assert all(status[n] == "hit" for n in ("load", "simplify", "segment", "layer_masks", "init_paths", "structure"))
     assert all(status[n] == "computed" for n in ("refit", "visual", "export", "evaluate"))
+
+
+def test_batch_inputs_take_a_folder_or_a_glob_and_leave_a_file_alone(tmp_path, image_file):
+    from layervec.batch import batch_inputs, run_names
+
+    folder = tmp_path / "icons"
+    folder.mkdir()
+    for name in ("b.png", "a.jpg", "a.png"):
+        Image.fromarray(blocks_image(16)).save(folder / name)
+    (folder / "readme.txt").write_text("no image")
+    assert [p.name for p in batch_inputs(folder)] == ["a.jpg", "a.png", "b.png"]
+    assert [p.name for p in batch_inputs(str(folder / "*"))] == ["a.jpg", "a.png", "b.png"]
+    assert [p.name for p in batch_inputs(str(folder / "a.*"))] == ["a.jpg", "a.png"]
+    assert run_names(batch_inputs(folder)) == ["a_jpg", "a_png", "b"]
+    assert batch_inputs(image_file) is None and batch_inputs(None) is None
+    with pytest.raises(layervec.UserError, match="holds no image"):
+        batch_inputs(str(folder / "*.webp"))
