@@ -26,15 +26,13 @@ def main() -> None:
     parser.add_argument("--out", default="/tmp/layervec-devset", help="parent of the run folders")
     parser.add_argument("--images", nargs="*", default=IMAGES)
     args = parser.parse_args()
-    from hydra import compose, initialize_config_dir
-
     import run
+    from layervec.api import compose
 
     overrides = ["canvas.size=256", *args.overrides]
     rows = []
     for name in args.images:
-        with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-            cfg = compose(config_name="config", overrides=[f"input={REPO / 'data' / (name + '.png')}", *overrides])
+        cfg = compose([f"input={REPO / 'data' / (name + '.png')}", *overrides])
         metrics = run.execute(cfg, Path(args.out) / name)
         rows.append((name, metrics))
     stages = [k for k in rows[0][1]["seconds"] if k not in ("total", "this_run")]

@@ -57,11 +57,8 @@ def main() -> None:
     parser.add_argument("--paths", nargs="*", type=int, default=[128])
     parser.add_argument("--size", type=int, default=256)
     args = parser.parse_args()
-    from hydra import compose, initialize_config_dir
-
     import run
-
-    run.register_resolvers()
+    from layervec.api import compose
     images = args.images or vector_images()
     results: dict[tuple, dict] = {}
     for method in args.methods:
@@ -71,8 +68,7 @@ def main() -> None:
                              "evaluation/segmenter=svg", *METHODS[method]]
                 if method == "layered":
                     overrides += args.overrides
-                with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-                    cfg = compose(config_name="config", overrides=overrides)
+                cfg = compose(overrides)
                 metrics = run.execute(cfg, Path(args.out) / f"{method}_{paths}" / name)
                 results[(method, paths, name)] = metrics
     print("| method | N | image | " + " | ".join(FIGURES) + " | seconds |")

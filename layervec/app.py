@@ -20,8 +20,8 @@ PACKAGE = Path(__file__).resolve().parent
 # wheel carries them inside it (layervec/conf, layervec/data: pyproject.toml maps them).
 CHECKOUT = PACKAGE.parent if (PACKAGE.parent / "pyproject.toml").is_file() and (PACKAGE.parent / "conf").is_dir() else None
 CONFIG_PATH = str(CHECKOUT / "conf") if CHECKOUT else "pkg://layervec.conf"
-DATA = CHECKOUT / "data" if CHECKOUT else PACKAGE / "data"
-SAMPLE = DATA / "astronaut.png"
+ROOT = CHECKOUT or PACKAGE  # where data/ is: the development set in a checkout, the sample when installed
+SAMPLE = ROOT / "data" / "astronaut.png"
 MAX_PATHS = 4096
 # Above this canvas a CPU run takes far too long (4096 px spent six minutes simplifying and
 # was still segmenting after ten); larger canvases are for device=cuda.
@@ -45,9 +45,7 @@ def _images_in(folder, with_source: bool = False) -> str:
     them when ``with_source``), comma-separated, as a sweep over ``input``."""
     path = Path(str(folder)).expanduser()
     if not path.is_absolute() and not path.is_dir():
-        # The bundled data/ from anywhere: the development set in a checkout, the sample in
-        # an installed copy.
-        path = (CHECKOUT or PACKAGE) / path
+        path = ROOT / path  # the bundled data/ from anywhere
     files = image_files(path)
     if with_source:
         files = [p for p in files if p.with_suffix(".svg").is_file()]

@@ -71,10 +71,9 @@ def cache_snapshot(root: Path) -> dict[str, float]:
 
 def compose_config(*overrides: str):
     """The app's config composed with ``overrides`` (in-process, no run folder)."""
-    from hydra import compose, initialize_config_dir
+    from layervec.api import compose
 
-    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        return compose(config_name="config", overrides=list(overrides))
+    return compose(overrides)
 
 
 def run_pipeline(run_dir: Path, cache: Path, *overrides: str) -> dict:

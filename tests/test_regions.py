@@ -3,7 +3,6 @@ background left to the background path."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import torch
 
 from stages.color import DominantColour

@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hydra import compose, initialize_config_dir
 from hydra.utils import instantiate
 
-from conftest import REPO, blocks_image
+from conftest import blocks_image
+from layervec.api import compose
 from stages.images import total_variation
 from stages.simplify import mean_colour_fill
 
@@ -14,8 +14,7 @@ OPTIONS = ["gaussian", "bilateral", "slic", "l0", "none"]
 
 
 def make(option):
-    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        cfg = compose(config_name="config", overrides=[f"simplifier={option}"])
+    cfg = compose([f"simplifier={option}"])
     return instantiate(cfg.simplifier, _convert_="all")
 
 

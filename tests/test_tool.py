@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from conftest import FAST, REPO, blocks_image
+from conftest import FAST, blocks_image
 
 import layervec
 from pipeline.code import code_digest, project_packages
