@@ -10,7 +10,6 @@ from __future__ import annotations
 import csv
 import glob
 import logging
-import math
 import shutil
 import sys
 from pathlib import Path
@@ -99,8 +98,9 @@ def execute_batch(cfg, files: list[Path], run_dir: Path) -> float | None:
                 except _USER_ERRORS as error:
                     failed.append(file)
                     shutil.rmtree(run_dir / name, ignore_errors=True)  # only what this failed run began
-                    tqdm.write(f"error: {file.name}: {_one_line(error)}", file=sys.stderr)
-                    rows.append({"image": str(file), "run": name, "status": "failed", "error": _one_line(error)})
+                    reason = _one_line(error)
+                    tqdm.write(f"error: {file.name}: {reason}", file=sys.stderr)
+                    rows.append({"image": str(file), "run": name, "status": "failed", "error": reason})
                 else:
                     done.append(metrics)
                     rows.append({"image": str(file), "run": name, "status": "done", "error": "", **_scalars(metrics),
@@ -119,5 +119,4 @@ def execute_batch(cfg, files: list[Path], run_dir: Path) -> float | None:
     if failed:
         raise UserError(f"{len(failed)} of {len(files)} images failed ({', '.join(p.name for p in failed)}); "
                         f"the others are in {run_dir}")
-    value = objective_of(cfg, done)
-    return None if value is None or math.isnan(value) else value
+    return objective_of(cfg, done)
