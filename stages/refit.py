@@ -50,7 +50,7 @@ class StructureRefit(Stage):
             points = [p.points.clone().requires_grad_() for p in paths.paths]
             # lr_points is a step in px at 512, like every length in the config.
             optimizer = Adam(points, lr=self.lr_points * length_scale(image["image"]),
-                                         betas=self.betas, eps=self.eps)
+                             betas=self.betas, eps=self.eps)
             for _ in tqdm(range(self.iterations), desc="structure refit", leave=False, disable=None):
                 optimizer.zero_grad()
                 cov = coverage(points, paths.width, paths.height, ids=[p.id for p in paths.paths],

@@ -91,7 +91,7 @@ class StructureOptimizer(Stage):
         points = [p.points.clone().requires_grad_() for p in scene.paths]
         fills = torch.stack([p.fill for p in scene.paths]).clone().requires_grad_()
         optimizer = Adam([{"params": points, "lr": self.lr_points},
-                                      {"params": [fills], "lr": self.lr_colours}], betas=self.betas, eps=self.eps)
+                           {"params": [fills], "lr": self.lr_colours}], betas=self.betas, eps=self.eps)
         opaque_random = torch.cat([colours, torch.ones(len(scene), 1, device=device)], 1)
         shadow = torch.tensor([[0.0, 0.0, 0.0, self.overlap_alpha]], device=device).expand(len(scene), 4)
         black, white = torch.zeros(3, device=device), torch.ones(3, device=device)

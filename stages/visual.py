@@ -265,7 +265,7 @@ class VisualRefinement(Stage):
         index = torch.tensor(movable)
         fills = fixed_fills[index].clone().requires_grad_()
         optimizer = Adam([{"params": [points[k] for k in movable], "lr": self.lr_points},
-                                      {"params": [fills], "lr": self.lr_colours}], betas=self.betas, eps=self.eps)
+                           {"params": [fills], "lr": self.lr_colours}], betas=self.betas, eps=self.eps)
         fresh = [k for k, p in enumerate(scene.paths) if p.id in new and not p.frozen]
         outside = self.outside_of_segments(scene, movable) if self.contain_weight else {}
         losses = []
