@@ -160,7 +160,7 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
     with torch.no_grad():
         v = vertices.detach()
         ax, ay = v[:, 0], v[:, 1]
-        bx, by = v[following, 0], v[following, 1]
+        bx, by = v.index_select(0, following).unbind(1)
         # Boxes: the path's extent plus the 1 px band, clipped to the canvas.
         big = torch.finfo(v.dtype).max
         lo = torch.full((num_paths, 2), big, dtype=v.dtype, device=device).scatter_reduce(0, path_of_vertex[:, None].expand(-1, 2), v, "amin")
@@ -176,8 +176,11 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
         offset = torch.cumsum(size, 0) - size
         total = int(size.sum())
 
-        px0, py0, pw, ph = x0[path_of_vertex], y0[path_of_vertex], w[path_of_vertex], h[path_of_vertex]
-        pstride, poffset = stride[path_of_vertex], offset[path_of_vertex]
+        # Per-edge values are gathered with index_select, each group stacked into one
+        # gather: advanced indexing and boolean masks cost several times more here.
+        per_edge = torch.stack([x0, y0, w, h, stride, offset], 1).index_select(0, path_of_vertex)
+        px0, py0, pw, ph, pstride, poffset = per_edge.unbind(1)
+        geometry = torch.stack([ax, ay, bx, by], 1)
 
         # Winding: a crossing of the row through pixel centres y + 0.5 at x adds the edge's
         # direction to the first pixel whose centre lies at or right of x.
@@ -186,14 +189,17 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
         row_end = torch.minimum(torch.ceil(ymax - 0.5).long(), py0 + ph)
         crossings = (row_end - row_start).clamp_min(0) * (pw > 0)
         edge, rank = _enumerate(crossings)
-        row = row_start[edge] + rank
+        start_x, start_y, slot, row_width = torch.stack(
+            [px0, row_start, poffset - py0 * pstride, pw], 1).index_select(0, edge).unbind(1)
+        xa, ya, xb, yb = geometry.index_select(0, edge).unbind(1)
+        row = start_y + rank
         yc = row.to(v.dtype) + 0.5
-        xa, ya, xb, yb = ax[edge], ay[edge], bx[edge], by[edge]
         xc = xa + (yc - ya) * (xb - xa) / (yb - ya)
-        column = torch.minimum((torch.ceil(xc - 0.5).long() - px0[edge]).clamp_min(0), pw[edge])
+        column = torch.minimum((torch.ceil(xc - 0.5).long() - start_x).clamp_min(0), row_width)
         direction = torch.where(yb > ya, 1, -1).to(torch.int32)
+        stride_e = pstride.index_select(0, edge)
         winding = torch.zeros(total + 1, dtype=torch.int32, device=device)
-        winding.index_add_(0, poffset[edge] + (row - py0[edge]) * pstride[edge] + column, direction)
+        winding.index_add_(0, slot + row * stride_e + column, direction)
         winding = torch.cumsum(winding[:total], 0)
         inside = winding != 0 if fill_rule == "nonzero" else (winding % 2) != 0
 
@@ -205,29 +211,31 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
         nx = (col_hi - col_lo + 1).clamp_min(0)
         ny = (row_hi - row_lo + 1).clamp_min(0)
         edge, rank = _enumerate(nx * ny)
-        pcol = col_lo[edge] + rank % nx[edge]
-        prow = row_lo[edge] + torch.div(rank, nx[edge], rounding_mode="floor")
-        distance = _segment_distance(pcol.to(v.dtype) + 0.5, prow.to(v.dtype) + 0.5, ax[edge], ay[edge], bx[edge], by[edge])
+        first_col, first_row, span, slot, stride_e = torch.stack(
+            [col_lo, row_lo, nx, poffset - py0 * pstride - px0, pstride], 1).index_select(0, edge).unbind(1)
+        pcol = first_col + rank % span
+        prow = first_row + torch.div(rank, span, rounding_mode="floor")
+        xa, ya, xb, yb = geometry.index_select(0, edge).unbind(1)
+        distance = _segment_distance(pcol.to(v.dtype) + 0.5, prow.to(v.dtype) + 0.5, xa, ya, xb, yb)
         near = distance < 1.0
-        edge, pcol, prow, distance = edge[near], pcol[near], prow[near], distance[near]
-        flat = poffset[edge] + (prow - py0[edge]) * pstride[edge] + (pcol - px0[edge])
+        distance = distance.masked_fill_(~near, float("inf"))
+        flat = slot + prow * stride_e + pcol
         nearest = torch.full((total,), float("inf"), dtype=v.dtype, device=device).scatter_reduce(0, flat, distance, "amin")
-        winner = distance == nearest[flat]
-        band = flat[winner]
-        band_edge = edge[winner]
-        band_x = pcol[winner].to(v.dtype) + 0.5
-        band_y = prow[winner].to(v.dtype) + 0.5
-        # Ties (two edges at the same distance) leave duplicates; keep one per pixel.
-        band, order = torch.sort(band, stable=True)
-        keep = torch.ones_like(band, dtype=torch.bool)
-        keep[1:] = band[1:] != band[:-1]
-        order = order[keep]
-        band, band_edge, band_x, band_y = band[keep], band_edge[order], band_x[order], band_y[order]
-        sign = torch.where(inside[band], 1.0, -1.0).to(v.dtype)
+        winner = (distance == nearest.index_select(0, flat)) & near
+        # Ties (two edges at the same distance): the pixel keeps the first candidate.
+        count = edge.shape[0]
+        candidate = torch.where(winner, torch.arange(count, device=device), count)
+        chosen = torch.full((total,), count, dtype=candidate.dtype, device=device).scatter_reduce(0, flat, candidate, "amin")
+        band = (chosen < count).nonzero().squeeze(1)
+        pick = chosen.index_select(0, band)
+        band_edge = edge.index_select(0, pick)
+        band_x = pcol.index_select(0, pick).to(v.dtype) + 0.5
+        band_y = prow.index_select(0, pick).to(v.dtype) + 0.5
+        sign = torch.where(inside.index_select(0, band), 1.0, -1.0).to(v.dtype)
 
     # With autograd: distance of band pixels to their nearest edge.
-    a = vertices[band_edge]
-    b = vertices[following[band_edge]]
+    a = vertices.index_select(0, band_edge)
+    b = vertices.index_select(0, following.index_select(0, band_edge))
     d = _segment_distance(band_x, band_y, a[:, 0], a[:, 1], b[:, 0], b[:, 1], eps=1e-12)
     s = ((sign * d + 1.0) * 0.5).clamp(0.0, 1.0)
     smooth = s * s * (3.0 - 2.0 * s)
