@@ -7,7 +7,7 @@ import json
 import pytest
 
 from conftest import FAST, run_cli
-from pipeline.threads import choose_threads
+from pipeline.threads import busy_between, choose_threads, cpu_times
 
 
 @pytest.mark.parametrize("cores, jobs, load, expected", [
@@ -17,6 +17,20 @@ from pipeline.threads import choose_threads
 ])
 def test_auto_gives_each_job_its_share_of_the_cores(cores, jobs, load, expected):
     assert choose_threads("auto", cores, jobs, load) == expected
+
+
+STAT = "cpu  {u} 0 {s} {i} {w} 0 0 {steal} 0 0\ncpu0 1 0 0 0 0 0 0 0 0 0\ncpu1 1 0 0 0 0 0 0 0 0 0\nintr 5\n"
+
+
+def test_busy_cores_come_from_the_cpu_time_between_two_readings():
+    before = cpu_times(STAT.format(u=100, s=50, i=1000, w=10, steal=7))
+    assert before == (2, 150, 1010)
+    # One of two CPUs busy (user and system time), the other idle; steal time counts for neither.
+    after = cpu_times(STAT.format(u=130, s=70, i=1040, w=20, steal=500))
+    assert busy_between(before, after) == pytest.approx(1.0)
+    assert busy_between(before, before) == 0.0
+    # What a loaded machine then gives a run: the cores left over.
+    assert choose_threads("auto", 2, 1, busy_between(before, after)) == 1
 
 
 def test_an_explicit_count_wins_and_nonsense_is_refused():
