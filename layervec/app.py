@@ -76,20 +76,6 @@ def register_resolvers() -> None:
         OmegaConf.register_new_resolver(name, function, replace=True)
 
 
-def _sweep_jobs() -> int:
-    """How many jobs of this sweep run side by side (1 outside a parallel sweep)."""
-    try:
-        from hydra.core.hydra_config import HydraConfig
-
-        hydra_cfg = HydraConfig.get()
-    except ValueError:  # not inside a Hydra job (the API, the benchmarks)
-        return 1
-    jobs = (hydra_cfg.launcher or {}).get("n_jobs") if str(hydra_cfg.mode) in ("MULTIRUN", "RunMode.MULTIRUN") else None
-    if not isinstance(jobs, int) or jobs == 0:
-        return 1
-    return jobs if jobs > 0 else max(1, (os.cpu_count() or 1) + 1 + jobs)  # joblib: -1 = every core
-
-
 def check_device(device) -> None:
     """Refuse a device this machine does not have, in one line."""
     from pipeline import UserError
@@ -147,7 +133,7 @@ def execute(cfg, run_dir: Path) -> dict:
         cfg.input = str(SAMPLE)
     check_settings(cfg)
     try:
-        apply_thread_policy(cfg.get("threads", "auto"), _sweep_jobs())
+        apply_thread_policy(cfg.get("threads", "auto"))
     except ValueError as error:
         raise UserError(str(error)) from None
     run_dir.mkdir(parents=True, exist_ok=True)

@@ -7,37 +7,26 @@ import json
 import pytest
 
 from conftest import FAST, run_cli
-from pipeline.threads import busy_between, choose_threads, cpu_times
+from pipeline.threads import choose_threads
 
 
-@pytest.mark.parametrize("cores, jobs, load, expected", [
-    (2, 1, 0.0, 2), (2, 2, 0.0, 1), (2, 4, 0.0, 1), (16, 4, 0.0, 4), (16, 3, 0.0, 5),
-    (2, 1, 1.0, 1),        # another run already keeps one core busy
-    (8, 1, 20.0, 1),       # never below one
-])
-def test_auto_gives_each_job_its_share_of_the_cores(cores, jobs, load, expected):
-    assert choose_threads("auto", cores, jobs, load) == expected
+def test_auto_is_one_thread_and_an_explicit_count_wins(monkeypatch):
+    import torch
 
+    from pipeline.threads import apply_thread_policy
 
-STAT = "cpu  {u} 0 {s} {i} {w} 0 0 {steal} 0 0\ncpu0 1 0 0 0 0 0 0 0 0 0\ncpu1 1 0 0 0 0 0 0 0 0 0\nintr 5\n"
-
-
-def test_busy_cores_come_from_the_cpu_time_between_two_readings():
-    before = cpu_times(STAT.format(u=100, s=50, i=1000, w=10, steal=7))
-    assert before == (2, 150, 1010)
-    # One of two CPUs busy (user and system time), the other idle; steal time counts for neither.
-    after = cpu_times(STAT.format(u=130, s=70, i=1040, w=20, steal=500))
-    assert busy_between(before, after) == pytest.approx(1.0)
-    assert busy_between(before, before) == 0.0
-    # What a loaded machine then gives a run: the cores left over.
-    assert choose_threads("auto", 2, 1, busy_between(before, after)) == 1
-
-
-def test_an_explicit_count_wins_and_nonsense_is_refused():
-    assert choose_threads(3, cores=2) == 3
+    assert choose_threads("auto") == 1
+    assert choose_threads(3) == 3
     for bad in (0, -1, "many", True, 1.5):
         with pytest.raises(ValueError):
-            choose_threads(bad, cores=2)
+            choose_threads(bad)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    before = torch.get_num_threads()
+    try:
+        assert apply_thread_policy("auto") == 3 == torch.get_num_threads()  # the environment wins over auto ...
+        assert apply_thread_policy(2) == 2 == torch.get_num_threads()       # ... an explicit setting over it
+    finally:
+        torch.set_num_threads(before)
 
 
 def test_one_thread_or_two_give_the_same_svg(tmp_path, image_file):
