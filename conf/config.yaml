@@ -15,7 +15,8 @@ canvas:
 seed: 0
 objective: null        # a figure of metrics.json (mse, select_iou, seconds.total, ...) the run returns (a batch: the mean), for Hydra's sweepers
 device: cpu            # cpu | cuda | cuda:N
-threads: auto          # torch threads: auto = this run's share of the cores (a parallel sweep's jobs split them), or N
+threads: auto          # torch threads per process: auto = 1 (fastest for this many small operations; see pipeline/threads.py), or N
+jobs: auto             # a batch: images vectorized side by side, each in its own process (auto = one per core), or N
 dataset: data          # folder of images for the experiments (conf/experiment/), relative to the working directory
 cache_dir: ${oc.env:LAYERVEC_CACHE_DIR,null}   # null = <repo>/cache
 cache:

@@ -1,9 +1,11 @@
 """Batch runs: ``input`` naming a folder or a glob vectorizes every image in it.
 
 One progress bar, one run folder per image under the run folder (named by the image's
-stem), a ``summary.csv`` of every image's figures, one shared cache. An image that cannot
-be read is reported in one line and skipped; the batch fails (exit status 2) at the end,
-after the others are done.
+stem, with its own ``layervec.log``), a ``summary.csv`` of every image's figures, one
+shared cache. ``jobs`` images are vectorized side by side, each in a process of its own
+with one torch thread (``jobs: auto``: one per core). An image that cannot be read is
+reported in one line and skipped; the batch fails (exit status 2) at the end, after the
+others are done.
 """
 from __future__ import annotations
 
@@ -74,13 +76,54 @@ def _scalars(metrics: dict) -> dict:
     return {k: v for k, v in metrics.items() if isinstance(v, (int, float, str)) and not isinstance(v, bool)}
 
 
-def execute_batch(cfg, files: list[Path], run_dir: Path) -> float | None:
-    """Vectorize ``files`` into ``run_dir/<name>/``; write ``run_dir/summary.csv``; return the
-    objective's mean over the images done. Raises ``UserError`` at the end if any failed."""
-    from tqdm import tqdm
+def batch_jobs(setting, cores: int, images: int) -> int:
+    """How many images run side by side: ``setting`` (auto = one per core, or an int >= 1),
+    never more than there are ``images``. Raises ``UserError`` for anything else."""
+    if setting == "auto":
+        jobs = cores
+    elif isinstance(setting, int) and not isinstance(setting, bool) and setting >= 1:
+        jobs = setting
+    else:
+        raise UserError(f"jobs must be auto or an integer >= 1, got {setting!r}")
+    return max(1, min(jobs, images))
+
+
+def vectorize_one(config: dict, run_dir: str) -> tuple[str, dict | str]:
+    """Vectorize one image of a batch by its resolved ``config`` into ``run_dir`` (its
+    ``layervec.log`` included); return ("done", metrics) or ("failed", one-line reason).
+    Runs in a worker process as well as in this one."""
+    from omegaconf import OmegaConf
 
     from layervec.app import _USER_ERRORS, _one_line, execute
 
+    folder = Path(run_dir)
+    folder.mkdir(parents=True, exist_ok=True)
+    log = logging.FileHandler(folder / "layervec.log", encoding="utf-8")
+    log.setFormatter(logging.Formatter("[%(asctime)s][%(name)s][%(levelname)s] - %(message)s"))
+    root = logging.getLogger()
+    root.addHandler(log)
+    level = root.level
+    root.setLevel(min(level, logging.INFO) if level else logging.INFO)
+    try:
+        return "done", execute(OmegaConf.create(config), folder)
+    except _USER_ERRORS as error:
+        return "failed", _one_line(error)
+    finally:
+        root.removeHandler(log)
+        root.setLevel(level)
+        log.close()
+
+
+def execute_batch(cfg, files: list[Path], run_dir: Path) -> float | None:
+    """Vectorize ``files`` into ``run_dir/<name>/``; write ``run_dir/summary.csv``; return the
+    objective's mean over the images done. Raises ``UserError`` at the end if any failed."""
+    from joblib import Parallel, delayed
+    from omegaconf import OmegaConf
+    from tqdm import tqdm
+
+    from pipeline.threads import available_cores
+
+    jobs = batch_jobs(cfg.get("jobs", 1), available_cores(), len(files))
     run_dir.mkdir(parents=True, exist_ok=True)
     rows, done, failed = [], [], []
     console = [h for h in logging.getLogger().handlers if isinstance(h, logging.StreamHandler)
@@ -89,25 +132,30 @@ def execute_batch(cfg, files: list[Path], run_dir: Path) -> float | None:
     for handler in console:  # the bar says how far it is; the per-stage lines stay in the log file
         handler.setLevel(max(handler.level, logging.WARNING))
     asked = cfg.input
+    names = run_names(files)
     try:
-        with tqdm(total=len(files), desc="vectorizing", unit="image", file=sys.stderr) as bar:
-            for file, name in zip(files, run_names(files)):
-                cfg.input = str(file)
-                try:
-                    metrics = execute(cfg, run_dir / name)
-                except _USER_ERRORS as error:
-                    failed.append(file)
-                    shutil.rmtree(run_dir / name, ignore_errors=True)  # only what this failed run began
-                    reason = _one_line(error)
-                    tqdm.write(f"error: {file.name}: {reason}", file=sys.stderr)
-                    rows.append({"image": str(file), "run": name, "status": "failed", "error": reason})
-                else:
-                    done.append(metrics)
-                    rows.append({"image": str(file), "run": name, "status": "done", "error": "", **_scalars(metrics),
-                                 "seconds": metrics.get("seconds", {}).get("this_run")})
-                bar.update(1)
+        configs = []
+        for file in files:  # each image's config resolved here: workers need no Hydra or resolvers
+            cfg.input = str(file)
+            configs.append(OmegaConf.to_container(cfg, resolve=True))
     finally:
         cfg.input = asked
+    try:
+        with tqdm(total=len(files), desc="vectorizing", unit="image", file=sys.stderr) as bar:
+            results = Parallel(n_jobs=jobs, return_as="generator")(
+                delayed(vectorize_one)(config, str(run_dir / name)) for config, name in zip(configs, names))
+            for file, name, (status, outcome) in zip(files, names, results):
+                if status == "failed":
+                    failed.append(file)
+                    shutil.rmtree(run_dir / name, ignore_errors=True)  # only what this failed run began
+                    tqdm.write(f"error: {file.name}: {outcome}", file=sys.stderr)
+                    rows.append({"image": str(file), "run": name, "status": "failed", "error": outcome})
+                else:
+                    done.append(outcome)
+                    rows.append({"image": str(file), "run": name, "status": "done", "error": "", **_scalars(outcome),
+                                 "seconds": outcome.get("seconds", {}).get("this_run")})
+                bar.update(1)
+    finally:
         for handler, level in zip(console, levels):
             handler.setLevel(level)
     columns = list(dict.fromkeys(key for row in rows for key in row))

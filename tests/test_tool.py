@@ -76,7 +76,7 @@ def test_a_batch_does_every_readable_image_and_fails_at_the_end(tmp_path):
     (folder / "broken.png").write_bytes(b"not a picture")
     (folder / "notes.txt").write_text("not an image: left alone")
     out = tmp_path / "batch"
-    result = _layervec(f"input={folder}", *TINY, "objective=mse", f"hydra.run.dir={out}", cwd=tmp_path,
+    result = _layervec(f"input={folder}", *TINY, "objective=mse", "jobs=2", f"hydra.run.dir={out}", cwd=tmp_path,
                        cache=tmp_path / "cache")
     assert result.returncode == 2
     errors = [line for line in result.stderr.splitlines() if line.startswith("error:")]
@@ -90,6 +90,25 @@ def test_a_batch_does_every_readable_image_and_fails_at_the_end(tmp_path):
     assert [(Path(r["image"]).name, r["status"]) for r in rows] == [
         ("broken.png", "failed"), ("icon1.png", "done"), ("icon2.png", "done")]
     assert float(rows[1]["mse"]) == json.loads((out / "icon1" / "metrics.json").read_text())["mse"]
+    assert "visual round" in (out / "icon1" / "layervec.log").read_text()  # each image keeps its own log
+    # Side by side (two worker processes) or one after another in this process: the same SVGs.
+    alone = tmp_path / "alone"
+    result = _layervec(f"input={folder}/icon*.png", *TINY, "jobs=1", f"hydra.run.dir={alone}", cwd=tmp_path,
+                       cache=tmp_path / "cache-alone")
+    assert result.returncode == 0, result.stderr
+    for name in ("icon1", "icon2"):
+        assert (alone / name / "final.svg").read_text() == (out / name / "final.svg").read_text()
+
+
+def test_batch_jobs_are_one_per_core_at_most_one_per_image():
+    from layervec.batch import batch_jobs
+
+    assert batch_jobs("auto", cores=2, images=5) == 2
+    assert batch_jobs("auto", cores=8, images=3) == 3
+    assert batch_jobs(4, cores=2, images=9) == 4
+    for bad in (0, -2, "many", True):
+        with pytest.raises(layervec.UserError):
+            batch_jobs(bad, cores=2, images=3)
 
 
 def test_the_command_runs_from_outside_the_checkout(tmp_path, image_file):
