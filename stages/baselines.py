@@ -58,7 +58,7 @@ class ReducePaths(Stage):
     def run(self, scene: dict) -> dict:
         import torch
 
-        from vector.raster import composite, scene_coverage
+        from vector.raster import removal_change, scene_coverage
         from vector.scene import Scene
 
         scene = Scene.from_arrays(scene)
@@ -67,9 +67,7 @@ class ReducePaths(Stage):
                 cov = scene_coverage(scene)
                 fills = torch.stack([p.fill for p in scene.paths])
                 bg = torch.tensor(self.background)
-                full = composite(cov, fills, bg)
-                contribution = [float((composite(cov.only([j != k for j in range(len(scene))]), fills, bg) - full).abs().sum())
-                                for k in range(len(scene))]
+                contribution = [removal_change(cov, fills, bg, k) for k in range(len(scene))]
             keep = set(np.argsort(contribution)[::-1][: self.num_paths].tolist())
             scene.paths = [p for k, p in enumerate(scene.paths) if k in keep]
         return scene.to_arrays()

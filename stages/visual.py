@@ -351,7 +351,7 @@ class VisualRefinement(Stage):
         """Drop visual paths whose absence changes the render by <= the threshold."""
         import torch
 
-        from vector.raster import composite, scene_coverage
+        from vector.raster import removal_change, scene_coverage
 
         threshold = self.remove_threshold * self._area
         if not scene.paths:
@@ -360,15 +360,13 @@ class VisualRefinement(Stage):
             cov = scene_coverage(scene)
             fills = torch.stack([p.fill for p in scene.paths])
             removed: set[int] = set()
-            current = composite(cov, fills, self._bg)
+            # One path at a time, each judged in the render left by the removals before it.
             for k, path in enumerate(scene.paths):
                 if path.frozen:
                     continue
-                skip = removed | {k}
-                without = composite(cov.only([j not in skip for j in range(len(scene))]), fills, self._bg)
-                if float((without - current).abs().sum()) <= threshold:
+                kept = cov.only([j not in removed for j in range(len(scene))])
+                if removal_change(kept, fills, self._bg, k) <= threshold:
                     removed.add(k)
-                    current = without
         scene.paths = [p for k, p in enumerate(scene.paths) if k not in removed]
         return len(removed)
 

@@ -9,11 +9,11 @@ import pytest
 import torch
 from PIL import Image
 
-from shapes import square
+from shapes import disc, square, star
 from stages.visual import VisualRefinement
 from test_stage2 import refinement, simple_scene
 from vector.optim import Adam
-from vector.raster import FrozenPart, composite, coverage
+from vector.raster import FrozenPart, composite, composite_box, coverage, removal_change
 from vector.scene import Scene
 
 
@@ -71,6 +71,25 @@ def test_stage_two_steps_are_unchanged_by_the_cached_frozen_part():
     refinement().optimise(scene, target, 4, "joined")
     for k in movable:
         assert torch.allclose(scene.paths[k].points, points[k].detach(), atol=1e-5)
+
+
+def test_a_box_of_the_composite_and_the_change_without_one_path_match_the_whole_render():
+    points = [star(20, 24, 14, 6, seed=1), disc(34, 30, 12), square(10, 36, 22), disc(48, 12, 9), square(70, 70, 5)]
+    fills = torch.tensor([[0.9, 0.2, 0.1, 1.0], [0.1, 0.6, 0.9, 0.7], [0.3, 0.9, 0.2, 0.8], [1.0, 1.0, 0.0, 1.0],
+                          [0.0, 0.0, 0.0, 1.0]])  # the last path is off the canvas
+    cov = coverage(points, 64, 48)
+    image = torch.rand(48, 64, 3, generator=torch.Generator().manual_seed(3))
+    for background in (torch.tensor([1.0, 1.0, 1.0]), image, None):
+        full = composite(cov, fills, background)
+        for box in ((0, 0, 64, 48), (5, 7, 40, 30), cov.boxes[1]):
+            x0, y0, x1, y1 = box
+            assert torch.equal(composite_box(cov, fills, background, box), full[y0:y1, x0:x1])
+        for k in range(len(points)):
+            without = composite(cov.only([j != k for j in range(len(points))]), fills, background)
+            expected = float((full - without).abs().double().sum())
+            assert removal_change(cov, fills, background, k) == pytest.approx(expected, rel=1e-6, abs=1e-9)
+        assert removal_change(cov, fills, background, 4) == 0.0
+    assert removal_change(cov, fills, None, 0) > 10  # the star shows: removing it changes many pixels
 
 
 def test_adam_matches_torch_optim_to_the_last_bit():

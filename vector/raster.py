@@ -370,6 +370,41 @@ def composite(cov: Coverage, fills: torch.Tensor, background: torch.Tensor | Non
     return _Over.apply(cov.values, colours, fills[:, 3], base.contiguous(), cov.boxes, cov.offsets)
 
 
+def composite_box(cov: Coverage, fills: torch.Tensor, background, box: tuple[int, int, int, int]) -> torch.Tensor:
+    """What ``composite`` gives inside ``box`` (x0, y0, x1, y1), without gradients, walking
+    only the paths whose boxes meet it: (y1 - y0, x1 - x0, 3), or 4 channels with
+    ``background=None``. The pixels are those of the whole composite, bit for bit."""
+    x0, y0, x1, y1 = box
+    with torch.no_grad():
+        fills = fills.clamp(0.0, 1.0)
+        if background is None:
+            colours = torch.cat([fills[:, :3], torch.ones_like(fills[:, :1])], dim=1)
+            image = fills.new_zeros(y1 - y0, x1 - x0, 4)
+        else:
+            colours = fills[:, :3]
+            background = torch.as_tensor(background, dtype=fills.dtype, device=fills.device)
+            image = (background.expand(y1 - y0, x1 - x0, 3) if background.ndim == 1 else background[y0:y1, x0:x1]).clone()
+        for k, (a0, b0, a1, b1) in enumerate(cov.boxes):
+            left, top, right, bottom = max(x0, a0), max(y0, b0), min(x1, a1), min(y1, b1)
+            if right <= left or bottom <= top:
+                continue
+            a = cov.crop(k)[top - b0:bottom - b0, left - a0:right - a0, None] * fills[k, 3]
+            image[top - y0:bottom - y0, left - x0:right - x0].lerp_(colours[k], a)
+        return image
+
+
+def removal_change(cov: Coverage, fills: torch.Tensor, background, k: int) -> float:
+    """How much the composite of ``cov`` changes when its path ``k`` is left out: the sum of
+    absolute differences over pixels and channels ([0, 1] colours), 0 for a path not drawn.
+    Only path ``k``'s box can change, so only it is composited, twice."""
+    box = cov.boxes[k]
+    if box[2] <= box[0] or box[3] <= box[1]:
+        return 0.0
+    keep = [j != k for j in range(len(cov.boxes))]
+    change = composite_box(cov, fills, background, box) - composite_box(cov.only(keep), fills, background, box)
+    return float(change.abs().double().sum())
+
+
 def render(points: Sequence[torch.Tensor], fills: torch.Tensor | Sequence[torch.Tensor], width: int, height: int,
            background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero", ids: Sequence | None = None,
            contours: Sequence | None = None) -> torch.Tensor:
