@@ -39,6 +39,19 @@ def test_the_api_gives_one_svg_for_a_path_a_pil_image_and_an_array(tmp_path, ima
     assert (folder / "final.png").is_file() and (folder / "lineage.json").is_file()
 
 
+def test_the_api_leaves_the_callers_threads_as_it_found_them(tmp_path, image_file, monkeypatch):
+    import torch
+
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        layervec.vectorize(image_file, num_paths=6, canvas_size=32, overrides=FAST, cache_dir=tmp_path / "cache")
+        assert torch.get_num_threads() == 2 and "OMP_NUM_THREADS" not in os.environ
+    finally:
+        torch.set_num_threads(before)
+
+
 def test_the_api_raises_a_one_line_user_error(tmp_path):
     with pytest.raises(layervec.UserError, match="does not exist") as missing:
         layervec.vectorize(tmp_path / "nothing.png", cache_dir=tmp_path / "cache")
