@@ -349,6 +349,18 @@ class _Over(torch.autograd.Function):
         return grad_values, grad_colours, grad_alphas, grad, None, None
 
 
+def _colours_and_base(fills: torch.Tensor, background, box: tuple[int, int, int, int]):
+    """The colours that ``fills`` (clamped to [0, 1]) paint with and the canvas they are
+    painted over inside ``box``: RGB over ``background`` (a colour (3,) or an image
+    (H, W, 3)), or premultiplied RGBA over transparency with ``background=None``."""
+    x0, y0, x1, y1 = box
+    if background is None:
+        return torch.cat([fills[:, :3], torch.ones_like(fills[:, :1])], dim=1), fills.new_zeros(y1 - y0, x1 - x0, 4)
+    background = torch.as_tensor(background, dtype=fills.dtype, device=fills.device)
+    base = background.expand(y1 - y0, x1 - x0, 3) if background.ndim == 1 else background[y0:y1, x0:x1]
+    return fills[:, :3], base
+
+
 def composite(cov: Coverage, fills: torch.Tensor, background: torch.Tensor | None) -> torch.Tensor:
     """Composite paths (fills (P, 4) RGBA, clamped to [0, 1]) over ``background``.
 
@@ -357,14 +369,7 @@ def composite(cov: Coverage, fills: torch.Tensor, background: torch.Tensor | Non
     premultiplied RGBA (H, W, 4).
     """
     fills = fills.clamp(0.0, 1.0)
-    height, width = cov.height, cov.width
-    if background is None:
-        colours = torch.cat([fills[:, :3], torch.ones_like(fills[:, :1])], dim=1)
-        base = fills.new_zeros(height, width, 4)
-    else:
-        colours = fills[:, :3]
-        background = torch.as_tensor(background, dtype=fills.dtype, device=fills.device)
-        base = background.expand(height, width, 3) if background.ndim == 1 else background
+    colours, base = _colours_and_base(fills, background, (0, 0, cov.width, cov.height))
     if not cov.boxes:
         return base.clone()
     return _Over.apply(cov.values, colours, fills[:, 3], base.contiguous(), cov.boxes, cov.offsets)
@@ -377,13 +382,8 @@ def composite_box(cov: Coverage, fills: torch.Tensor, background, box: tuple[int
     x0, y0, x1, y1 = box
     with torch.no_grad():
         fills = fills.clamp(0.0, 1.0)
-        if background is None:
-            colours = torch.cat([fills[:, :3], torch.ones_like(fills[:, :1])], dim=1)
-            image = fills.new_zeros(y1 - y0, x1 - x0, 4)
-        else:
-            colours = fills[:, :3]
-            background = torch.as_tensor(background, dtype=fills.dtype, device=fills.device)
-            image = (background.expand(y1 - y0, x1 - x0, 3) if background.ndim == 1 else background[y0:y1, x0:x1]).clone()
+        colours, image = _colours_and_base(fills, background, box)
+        image = image.clone()
         for k, (a0, b0, a1, b1) in enumerate(cov.boxes):
             left, top, right, bottom = max(x0, a0), max(y0, b0), min(x1, a1), min(y1, b1)
             if right <= left or bottom <= top:
