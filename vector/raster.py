@@ -213,8 +213,9 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
         edge, rank = _enumerate(nx * ny)
         first_col, first_row, span, slot, stride_e = torch.stack(
             [col_lo, row_lo, nx, poffset - py0 * pstride - px0, pstride], 1).index_select(0, edge).unbind(1)
-        pcol = first_col + rank % span
-        prow = first_row + torch.div(rank, span, rounding_mode="floor")
+        down = torch.div(rank, span, rounding_mode="floor")
+        pcol = first_col + rank - down * span
+        prow = first_row + down
         xa, ya, xb, yb = geometry.index_select(0, edge).unbind(1)
         distance = _segment_distance(pcol.to(v.dtype) + 0.5, prow.to(v.dtype) + 0.5, xa, ya, xb, yb)
         near = distance < 1.0
