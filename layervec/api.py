@@ -1,8 +1,6 @@
 """The Python API: ``vectorize(image, ...) -> Result``, the same run as the command line."""
 from __future__ import annotations
 
-import os
-import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -11,6 +9,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from pipeline.errors import UserError
+from pipeline.threads import threads_restored
 
 
 @dataclass
@@ -118,18 +117,7 @@ def vectorize(image, num_paths: int = 128, canvas_size: int = 256, overrides: Se
         if cache_dir is not None:
             cfg.cache_dir = str(Path(cache_dir).expanduser().absolute())
         run_dir = scratch / "run"
-        # The run sets its own thread policy; the caller's process gets its own back.
-        environment = os.environ.get("OMP_NUM_THREADS")
-        torch = sys.modules.get("torch")
-        threads = torch.get_num_threads() if torch is not None else None
-        try:
+        with threads_restored():  # the run sets its own thread policy; the caller gets its own back
             metrics = execute(cfg, run_dir)
-        finally:
-            if environment is None:
-                os.environ.pop("OMP_NUM_THREADS", None)
-            else:
-                os.environ["OMP_NUM_THREADS"] = environment
-            if threads is not None:
-                torch.set_num_threads(threads)
         files = {str(p.relative_to(run_dir)): p.read_bytes() for p in sorted(run_dir.rglob("*")) if p.is_file()}
     return Result(files["final.svg"].decode("utf-8"), metrics, files)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 import sys
+from contextlib import contextmanager
 
 AUTO_THREADS = 1
 
@@ -56,3 +57,24 @@ def apply_thread_policy(setting) -> int:
     if torch is not None and torch.get_num_threads() != threads:
         torch.set_num_threads(threads)
     return threads
+
+
+@contextmanager
+def threads_restored():
+    """On leaving, give this process back the thread settings a run's policy changes: the
+    OMP_NUM_THREADS and OMP_WAIT_POLICY variables, and torch's thread count where torch was
+    already imported (for callers that run the method inside their own process)."""
+    names = ("OMP_NUM_THREADS", "OMP_WAIT_POLICY")
+    saved = {name: os.environ.get(name) for name in names}
+    torch = sys.modules.get("torch")
+    threads = torch.get_num_threads() if torch is not None else None
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+        if threads is not None:
+            torch.set_num_threads(threads)
