@@ -79,13 +79,13 @@ def _scalars(metrics: dict) -> dict:
 def batch_jobs(setting, cores: int, images: int) -> int:
     """How many images run side by side: ``setting`` (auto = one per core, or an int >= 1),
     never more than there are ``images``. Raises ``UserError`` for anything else."""
-    if setting == "auto":
-        jobs = cores
-    elif isinstance(setting, int) and not isinstance(setting, bool) and setting >= 1:
-        jobs = setting
-    else:
-        raise UserError(f"jobs must be auto or an integer >= 1, got {setting!r}")
-    return max(1, min(jobs, images))
+    from pipeline.threads import count_setting
+
+    try:
+        jobs = count_setting("jobs", setting, cores)
+    except ValueError as error:
+        raise UserError(str(error)) from None
+    return min(jobs, max(1, images))
 
 
 def vectorize_one(config: dict, run_dir: str) -> tuple[str, dict | str]:

@@ -30,13 +30,19 @@ def available_cores() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def count_setting(name: str, setting, auto: int) -> int:
+    """A setting that is "auto" (giving ``auto``) or an integer >= 1; raises ``ValueError``
+    naming the setting ``name`` for anything else."""
+    if setting == "auto":
+        return auto
+    if isinstance(setting, bool) or not isinstance(setting, int) or setting < 1:
+        raise ValueError(f"{name} must be auto or an integer >= 1, got {setting!r}")
+    return setting
+
+
 def choose_threads(setting) -> int:
     """Threads for one process: ``setting`` is an int >= 1, or "auto" (``AUTO_THREADS``)."""
-    if setting == "auto":
-        return AUTO_THREADS
-    if isinstance(setting, bool) or not isinstance(setting, int) or setting < 1:
-        raise ValueError(f"threads must be auto or an integer >= 1, got {setting!r}")
-    return setting
+    return count_setting("threads", setting, AUTO_THREADS)
 
 
 def apply_thread_policy(setting) -> int:
