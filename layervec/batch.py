@@ -131,15 +131,9 @@ def execute_batch(cfg, files: list[Path], run_dir: Path) -> float | None:
     levels = [h.level for h in console]
     for handler in console:  # the bar says how far it is; the per-stage lines stay in the log file
         handler.setLevel(max(handler.level, logging.WARNING))
-    asked = cfg.input
     names = run_names(files)
-    try:
-        configs = []
-        for file in files:  # each image's config resolved here: workers need no Hydra or resolvers
-            cfg.input = str(file)
-            configs.append(OmegaConf.to_container(cfg, resolve=True))
-    finally:
-        cfg.input = asked
+    # Each image's config is resolved here: the workers need neither Hydra nor the resolvers.
+    configs = [OmegaConf.to_container(OmegaConf.merge(cfg, {"input": str(file)}), resolve=True) for file in files]
     try:
         with tqdm(total=len(files), desc="vectorizing", unit="image", file=sys.stderr) as bar:
             results = Parallel(n_jobs=jobs, return_as="generator")(
