@@ -2,7 +2,7 @@
 installed ``layervec`` command (``layervec/app.py``)."""
 import sys
 
-from layervec.app import cli, execute, register_resolvers  # noqa: F401  (the benchmarks and tests call these)
+from layervec.app import cli
 
 if __name__ == "__main__":
     sys.exit(cli())

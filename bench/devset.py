@@ -26,14 +26,14 @@ def main() -> None:
     parser.add_argument("--out", default="/tmp/layervec-devset", help="parent of the run folders")
     parser.add_argument("--images", nargs="*", default=IMAGES)
     args = parser.parse_args()
-    import run
     from layervec.api import compose
+    from layervec.app import execute
 
     overrides = ["canvas.size=256", *args.overrides]
     rows = []
     for name in args.images:
         cfg = compose([f"input={REPO / 'data' / (name + '.png')}", *overrides])
-        metrics = run.execute(cfg, Path(args.out) / name)
+        metrics = execute(cfg, Path(args.out) / name)
         rows.append((name, metrics))
     stages = [k for k in rows[0][1]["seconds"] if k not in ("total", "this_run")]
     columns = [c for c in COLUMNS + ["mse", "psnr", "num_paths"] if c in rows[0][1]]

@@ -57,8 +57,8 @@ def main() -> None:
     parser.add_argument("--paths", nargs="*", type=int, default=[128])
     parser.add_argument("--size", type=int, default=256)
     args = parser.parse_args()
-    import run
     from layervec.api import compose
+    from layervec.app import execute
     images = args.images or vector_images()
     results: dict[tuple, dict] = {}
     for method in args.methods:
@@ -69,7 +69,7 @@ def main() -> None:
                 if method == "layered":
                     overrides += args.overrides
                 cfg = compose(overrides)
-                metrics = run.execute(cfg, Path(args.out) / f"{method}_{paths}" / name)
+                metrics = execute(cfg, Path(args.out) / f"{method}_{paths}" / name)
                 results[(method, paths, name)] = metrics
     print("| method | N | image | " + " | ".join(FIGURES) + " | seconds |")
     print("|" + "---|" * (len(FIGURES) + 4))

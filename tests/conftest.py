@@ -13,9 +13,9 @@ from PIL import Image
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-import run  # noqa: E402  (registers the config resolvers)
+from layervec.app import execute, register_resolvers  # noqa: E402
 
-run.register_resolvers()
+register_resolvers()  # for the tests that compose the config with Hydra's own calls
 
 
 def blocks_image(size: int = 48, seed: int = 0) -> np.ndarray:
@@ -79,4 +79,4 @@ def compose_config(*overrides: str):
 def run_pipeline(run_dir: Path, cache: Path, *overrides: str) -> dict:
     """Run the whole method in-process; return the metrics, lineage in ``run_dir``."""
     cfg = compose_config(f"cache_dir={cache}", *overrides)
-    return run.execute(cfg, run_dir)
+    return execute(cfg, run_dir)
