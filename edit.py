@@ -62,11 +62,11 @@ def _object(scene, args, rule):
         index = next((k for k, p in enumerate(scene.paths) if p.id == args.id), None)
         if index is None:
             raise EditError(f"no path has id {args.id}")
-        return select_object(scene, index, masks=masks)
+        return select_object(scene, index, masks=masks, nested=args.nested)
     if args.at is None:
         raise EditError("give --at X,Y or --id N")
     try:
-        chosen = object_at(scene, *args.at, masks=masks)
+        chosen = object_at(scene, *args.at, masks=masks, nested=args.nested)
     except ValueError as error:
         raise EditError(str(error)) from None
     if not chosen:
@@ -90,6 +90,7 @@ def main(argv=None) -> int:
         command.add_argument("svg", type=Path)
         command.add_argument("--at", type=_point, help="X,Y in pixels")
         command.add_argument("--id", type=int, help="the id of the anchor path (path-<id> in the SVG)")
+        command.add_argument("--nested", action="store_true", help="take in the objects nested in it (a face's eyes)")
         if name == "recolor":
             command.add_argument("--hue", type=float, required=True, help="degrees to rotate the hue by (OKLCh)")
             command.add_argument("--saturation", type=float, default=1.0, help="chroma factor (1 = unchanged)")

@@ -12,7 +12,7 @@ import torch
 
 from conftest import FAST, REPO, run_pipeline
 from shapes import disc, square
-from vector.edit import (first_layers, first_paths, oklch_to_srgb, path_at, recolour, select_object,
+from vector.edit import (first_layers, first_paths, object_at, oklch_to_srgb, path_at, recolour, select_object,
                          srgb_to_oklch)
 from vector.raster import render_layers, render_scene, scene_masks
 from vector.scene import Scene
@@ -43,6 +43,38 @@ def test_select_returns_exactly_the_object():
     assert path_at(scene, 1.5, 62.5, masks) == 0  # only the background there
     with pytest.raises(ValueError, match="outside"):
         path_at(scene, 70, 5, masks)
+
+
+def face_scene() -> Scene:
+    """Background; a yellow face (1) with a white eye (2, a structure path of its own) and a
+    piece of the face's own colour (3) in front; a pupil in the eye (4), a freckle on the face (5)."""
+    scene = Scene(64, 64)
+    scene.append(square(-1, -1, 66), (0.95, 0.95, 0.9, 1), layer=0)
+    scene.append(disc(32, 32, 26), (0.95, 0.8, 0.2, 1), layer=1)                 # 1: face
+    scene.append(disc(22, 26, 7), (1.0, 1.0, 1.0, 1), layer=2)                    # 2: eye
+    scene.append(square(36, 40, 8), (0.97, 0.79, 0.22, 1), layer=2)              # 3: a piece of the face
+    scene.append(disc(22, 26, 3), (0.05, 0.05, 0.05, 1), layer=3, role="visual")  # 4: pupil, in the eye
+    scene.append(disc(44, 30, 3), (0.8, 0.5, 0.2, 1), layer=3, role="visual")     # 5: freckle, on the face
+    return scene
+
+
+def test_select_leaves_nested_objects_out():
+    scene = face_scene()
+    masks = scene_masks(scene)
+    face = path_at(scene, 32.5, 52.5, masks)
+    assert face == 1
+    # The eye and its pupil are an object of their own; the face's own-coloured piece is the face.
+    assert select_object(scene, face, masks=masks) == [1, 3, 5]
+    assert select_object(scene, face, masks=masks, nested=True) == [1, 2, 3, 4, 5]
+    assert object_at(scene, 22.5, 21.5, masks=masks) == [2, 4]
+    # Painting the face's selection changes the face's visible pixels and nothing of the eye.
+    painted = scene.clone()
+    for k in select_object(scene, face, masks=masks):
+        painted.paths[k].fill = torch.tensor([0.0, 0.0, 1.0, 1.0])
+    with torch.no_grad():
+        changed = ((render_scene(painted) - render_scene(scene)).abs().amax(-1) > 0.5).numpy()
+    assert not changed[masks[2]].any()
+    assert changed[masks[1] & ~masks[2]].mean() > 0.95
 
 
 def test_oklch_round_trip():
@@ -95,6 +127,13 @@ def test_cli_recolor_and_lod_keep_groups_and_ids(tmp_path):
     lod = tmp_path / "lod.svg"
     assert edit("lod", source, "--layers", "2", "-o", lod).returncode == 0
     assert len(from_svg(lod.read_text())[0]) == 3
+
+
+def test_cli_select_nested(tmp_path):
+    source = tmp_path / "face.svg"
+    source.write_text(to_svg(face_scene()))
+    assert edit("select", source, "--at", "32.5,52.5").stdout.split() == ["1", "3", "5"]
+    assert edit("select", source, "--at", "32.5,52.5", "--nested").stdout.split() == ["1", "2", "3", "4", "5"]
 
 
 @pytest.mark.parametrize("arguments, needle", [

@@ -1,7 +1,11 @@
 """Edits over layered scenes: select an object, recolour it, cut levels of detail.
 
-An *object* is a structure path and every path in front of it that lies at least
-``inside`` (85 %, the VeC containment rule) of its own area inside it. Colours are
+An *object* is a structure path and the paths in front of it that lie at least ``inside``
+(85 %, the VeC containment rule) of their own area inside it, less the objects nested in it:
+a structure path in front, inside it, of another colour (an eye in a face) is an object of
+its own, with the paths inside it. A structure path of the anchor's own colour (within
+``SAME_COLOUR``) inside it is a piece of it (a body that a finer level cut in two), not a
+nested object. ``nested=True`` keeps the nested objects in (the face with its eyes). Colours are
 shifted in Oklab's polar form (OKLCh: lightness, chroma, hue), where a hue rotation keeps
 each colour's perceived lightness, so texture and shading survive a recolour.
 """
@@ -14,6 +18,7 @@ from vector.raster import scene_masks
 from vector.scene import Scene
 
 INSIDE = 0.85
+SAME_COLOUR = 0.1  # RGB distance
 
 
 def path_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None, role: str | None = "structure") -> int:
@@ -28,7 +33,8 @@ def path_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None, r
     return -1
 
 
-def object_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None, inside: float = INSIDE) -> list[int]:
+def object_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None, inside: float = INSIDE,
+              nested: bool = False) -> list[int]:
     """The object under pixel (x, y): anchored at the front-most structure path there, or
     at the front-most path of any role for scenes without structure paths (other tools'
     SVGs); [] where no path covers the point."""
@@ -36,18 +42,28 @@ def object_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None,
     index = path_at(scene, x, y, masks=masks)
     if index < 0:
         index = path_at(scene, x, y, masks=masks, role=None)
-    return select_object(scene, index, inside, masks) if index >= 0 else []
+    return select_object(scene, index, inside, masks, nested) if index >= 0 else []
 
 
-def select_object(scene: Scene, anchor: int, inside: float = INSIDE, masks: np.ndarray | None = None) -> list[int]:
-    """Indices of the object anchored at path ``anchor``: it and every path in front of it
-    lying at least ``inside`` of its area within the anchor's coverage."""
+def select_object(scene: Scene, anchor: int, inside: float = INSIDE, masks: np.ndarray | None = None,
+                  nested: bool = False) -> list[int]:
+    """Indices of the object anchored at path ``anchor``, back to front: it and every path in
+    front of it lying at least ``inside`` of its area within the anchor's coverage, except
+    (unless ``nested``) the structure paths of another colour there and what lies inside them."""
     masks = scene_masks(scene) if masks is None else masks
     region = masks[anchor]
-    chosen = [anchor]
+    colour = scene.paths[anchor].fill[:3]
+    chosen, inner = [anchor], []  # inner: the nested objects' structure paths
     for index in range(anchor + 1, len(scene)):
         area = masks[index].sum()
-        if area and (masks[index] & region).sum() >= inside * area:
+        if not area or (masks[index] & region).sum() < inside * area:
+            continue
+        path = scene.paths[index]
+        if any((masks[index] & masks[k]).sum() >= inside * area for k in inner):
+            continue  # part of a nested object
+        if not nested and path.role == "structure" and float(torch.linalg.vector_norm(path.fill[:3] - colour)) > SAME_COLOUR:
+            inner.append(index)
+        else:
             chosen.append(index)
     return chosen
 
