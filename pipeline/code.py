@@ -22,27 +22,37 @@ from pathlib import Path
 
 @functools.lru_cache(maxsize=None)
 def _top_level_file(top: str) -> Path | None:
+    """The source file of top-level module ``top``: a module's .py, a package's __init__.py,
+    or, for a namespace package (a folder of modules without __init__.py), the folder."""
     module = sys.modules.get(top)
     origin = getattr(module, "__file__", None) if module is not None else None
-    if origin is None:
+    locations = list(getattr(module, "__path__", None) or []) if module is not None else []
+    if origin is None and not locations:
         try:
             spec = importlib.util.find_spec(top)  # a top-level name: nothing is imported
         except (ImportError, ValueError):
             return None
         origin = spec.origin if spec is not None else None
-    return Path(origin) if origin and origin.endswith(".py") else None
+        locations = list(spec.submodule_search_locations or []) if spec is not None else []
+    if origin and origin.endswith(".py"):
+        return Path(origin)
+    return Path(locations[0]) if origin is None and locations else None
 
 
 def _source_file(name: str) -> Path | None:
     """The source file of module ``name``, found by its path alone: importing a submodule
-    to ask would import its parents (and torch with them)."""
+    to ask would import its parents (and torch with them). None for a namespace package
+    itself, which has no source."""
     parts = name.split(".")
     top = _top_level_file(parts[0])
     if top is None or len(parts) == 1:
-        return top
-    if top.name != "__init__.py":
+        return top if top is not None and top.is_file() else None
+    if top.is_dir():
+        folder = top.joinpath(*parts[1:])
+    elif top.name != "__init__.py":
         return None  # a plain module has no submodules
-    folder = top.parent.joinpath(*parts[1:])
+    else:
+        folder = top.parent.joinpath(*parts[1:])
     for candidate in (folder.with_suffix(".py"), folder / "__init__.py"):
         if candidate.is_file():
             return candidate
@@ -61,8 +71,8 @@ def project_packages(top: str) -> frozenset[str]:
         distributions = set(owners.get(top, ()))
         names |= {name for name, dists in owners.items() if distributions & set(dists)}
     else:
-        folder = source.parent.parent if source.name == "__init__.py" else source.parent
-        names |= {p.name for p in folder.iterdir() if p.is_dir() and (p / "__init__.py").is_file()}
+        folder = source.parent if source.is_dir() or source.name != "__init__.py" else source.parent.parent
+        names |= {p.name for p in folder.iterdir() if p.is_dir() and any(p.glob("*.py"))}  # packages, namespace ones too
         names |= {p.stem for p in folder.glob("*.py")}
     return frozenset(names)
 
@@ -89,6 +99,15 @@ def _imports(tree: ast.AST, name: str, is_package: bool) -> set[str]:
 @functools.lru_cache(maxsize=None)
 def code_digest(module_name: str) -> str:
     """SHA-256 over the sources of ``module_name`` and the project modules it reaches."""
+    sources = code_sources(module_name)
+    digest = hashlib.sha256()
+    for name in sorted(sources):
+        digest.update(name.encode() + b"\0" + hashlib.sha256(sources[name]).digest())
+    return digest.hexdigest()
+
+
+def code_sources(module_name: str) -> dict[str, bytes]:
+    """The source bytes of ``module_name`` and of every project module it reaches, by name."""
     packages = project_packages(module_name.split(".")[0])
     sources: dict[str, bytes] = {}
     queue = [module_name]
@@ -108,7 +127,4 @@ def code_digest(module_name: str) -> str:
         for imported in _imports(tree, name, path.name == "__init__.py"):
             if imported.split(".")[0] in packages and imported not in sources:
                 queue.append(imported)
-    digest = hashlib.sha256()
-    for name in sorted(sources):
-        digest.update(name.encode() + b"\0" + hashlib.sha256(sources[name]).digest())
-    return digest.hexdigest()
+    return sources

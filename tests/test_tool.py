@@ -18,7 +18,7 @@ from PIL import Image
 from conftest import FAST, blocks_image
 
 import layervec
-from pipeline.code import code_digest, project_packages
+from pipeline.code import code_digest, code_sources, project_packages
 
 TINY = (*FAST, "num_paths=6")
 
@@ -153,6 +153,9 @@ def test_an_optuna_sweep_returns_the_objective_and_its_best_parameters(tmp_path,
 def _write_project(root: Path, helper: str = "SCALE = 1", other: str = "X = 1") -> None:
     (root / "alpha").mkdir(exist_ok=True)
     (root / "beta").mkdir(exist_ok=True)
+    (root / "gamma").mkdir(exist_ok=True)
+    if not (root / "gamma" / "shapes.py").exists():
+        (root / "gamma" / "shapes.py").write_text("SIDE = 1\n")
     (root / "alpha" / "__init__.py").write_text("")
     (root / "beta" / "__init__.py").write_text("")
     (root / "alpha" / "stage.py").write_text(textwrap.dedent("""\
@@ -161,7 +164,8 @@ def _write_project(root: Path, helper: str = "SCALE = 1", other: str = "X = 1") 
 
         def run():
             from beta.tools import twice  # an import inside a function counts too
-            return twice(helper.SCALE)
+            from gamma.shapes import SIDE  # a namespace package (no __init__.py)
+            return twice(helper.SCALE) + SIDE
         """))
     (root / "alpha" / "helper.py").write_text(helper + "\n")
     (root / "beta" / "tools.py").write_text("def twice(x):\n    return 2 * x\n")
@@ -174,20 +178,28 @@ def test_the_code_digest_follows_the_modules_a_stage_imports(tmp_path, monkeypat
     def digest():
         code_digest.cache_clear()
         project_packages.cache_clear()
-        for name in [m for m in sys.modules if m.split(".")[0] in ("alpha", "beta")]:
+        for name in [m for m in sys.modules if m.split(".")[0] in ("alpha", "beta", "gamma")]:
             del sys.modules[name]
         return code_digest("alpha.stage")
 
     _write_project(tmp_path)
     first = digest()
-    assert project_packages("alpha") >= {"alpha", "beta"}
+    assert project_packages("alpha") >= {"alpha", "beta", "gamma"}
     _write_project(tmp_path, other="X = 2")
     assert digest() == first  # a module the stage never imports
     _write_project(tmp_path, helper="SCALE = 2")
     changed_helper = digest()
     assert changed_helper != first
     (tmp_path / "beta" / "tools.py").write_text("def twice(x):\n    return x + x\n")
-    assert digest() != changed_helper  # reached only through the import inside run()
+    changed_tools = digest()
+    assert changed_tools != changed_helper  # reached only through the import inside run()
+    (tmp_path / "gamma" / "shapes.py").write_text("SIDE = 2\n")
+    assert digest() != changed_tools
+
+
+def test_the_evaluation_key_holds_the_vector_core_it_uses():
+    # vector/ is a namespace package; a changed selection rule must not meet stored figures.
+    assert {"vector.edit", "vector.raster", "vector.svg"} <= set(code_sources("stages.evaluate"))
 
 
 def test_an_edited_stage_recomputes_it_and_its_dependants_only(tmp_path, image_file, monkeypatch):
