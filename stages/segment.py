@@ -210,13 +210,20 @@ class FlatSegmenter(Segmenter):
     (``simplifier=regions``) and for flat artwork, where a region and its colour are the
     same thing. A level that is not flat (its pieces of ``min_area`` or more cover less
     than ``flat_share`` of it: a photo, or a blurred level) is segmented by Felzenszwalb
-    with ``scale``, ``sigma``, ``min_size`` instead (``FelzenszwalbSegmenter``)."""
+    with ``scale``, ``sigma``, ``min_size`` instead (``FelzenszwalbSegmenter``).
+    ``min_radius`` (px at 512): pieces thinner than this go to the pieces beside them
+    (``absorb_regions``), mostly the strips of anti-aliased colour along the edges of flat
+    artwork: as masks of their own, each would take a structure path 1 px wide from the
+    budget; dropped, they would leave gaps between the shapes."""
 
     VERSION = 1
 
     def __init__(self, min_area: float = 100.0, flat_share: float = 0.5, scale: float = 1000.0, sigma: float = 0.8,
-                 min_size: float = 400.0):
+                 min_size: float = 400.0, min_radius: float = 0.0):
         super().__init__(min_area)
+        if min_radius < 0:
+            raise UserError(f"segmenter.min_radius must be >= 0, got {min_radius!r}")
+        self.min_radius = float(min_radius)
         if not 0 <= flat_share <= 1:
             raise UserError(f"segmenter.flat_share must be in [0, 1], got {flat_share!r}")
         self.flat_share = float(flat_share)
@@ -231,6 +238,11 @@ class FlatSegmenter(Segmenter):
         # pieces_of_labels fills holes, so a region around others counts them too: bound it.
         if min(flat, labels.size) < self.flat_share * labels.size:
             return self.fallback.segment(image)
+        if self.min_radius:
+            from skimage.measure import label
+
+            pieces = label(labels + 1, background=0, connectivity=2)  # a colour's pieces, one by one
+            labels = absorb_regions(pieces, self.min_radius * length_scale(image), 0.0)
         return [labels]
 
 

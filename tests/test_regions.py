@@ -80,6 +80,23 @@ def test_flat_segments_are_the_pieces_of_one_colour():
     assert sorted(int(m.sum()) for m in masks) == [16, 512, 512]   # holes filled: the left half is whole
 
 
+def test_flat_segments_give_anti_aliased_seams_to_their_neighbours():
+    """A red square on white, ringed by a 1 px strip of anti-aliased pink, and a red bar 6 px
+    wide: the strip is no mask of its own, and its pixels go to the square or the white."""
+    image = np.ones((64, 64, 3), np.float32)
+    image[10:41, 10:41] = (1.0, 0.6, 0.6)
+    image[11:40, 11:40] = (0.9, 0.1, 0.1)
+    image[50:56, 8:60] = (0.9, 0.1, 0.1)
+    seams = load_masks(FlatSegmenter(min_area=40).run(image={"image": image}))
+    assert sorted(int(m.sum()) for m in seams) == [312, 29 * 29, 31 * 31, 64 * 64]  # the strip is a mask (filled)
+    kept = load_masks(FlatSegmenter(min_area=40, min_radius=8).run(image={"image": image}))  # 1 px at 64
+    areas = sorted(int(m.sum()) for m in kept)
+    assert len(kept) == 3 and areas[0] == 312     # the bar stays, 6 px wide
+    square = next(m for m in kept if 29 * 29 <= m.sum() <= 31 * 31)
+    assert square[11:40, 11:40].all() and not square[:9].any()     # the square took its side of the strip
+    assert (square | next(m for m in kept if m.sum() == 64 * 64)).all()
+
+
 def test_plain_background_is_the_border_colour_connected_to_the_border():
     image = face_image()
     background = plain_background(image, 0.1)
