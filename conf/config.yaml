@@ -36,6 +36,7 @@ layer_masks:
   inside_fraction: 0.5      # share of a mask inside a larger one that sends it a layer forward
   plain_background: 0.1     # RGB distance: masks mostly inside the plain background are not drawn in front (null = off, the paper)
   background_share: 0.8     # ... "mostly": this share of the mask
+  same_colour: 0.1          # RGB distance: a mask in front of the mask it lies in, with its colour, is a piece of it and dropped (null = off, the paper)
 
 init_paths:
   _target_: stages.init_paths.DouglasPeuckerInit

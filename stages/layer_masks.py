@@ -11,6 +11,13 @@ each mask M of a layer, with I = |U and M|:
   one in front if this was the front one);
 - no rule fired for any M of the layer: U joins it.
 
+With ``same_colour`` (an RGB distance; null = off, the paper) and the input image, a placed
+mask lying within the front-most mask M it is inside, with the colour M shows (the median of
+the input over it, against that over M's pixels that no later layer covers), is dropped: it
+is a piece of M that a finer level cut out (a body split by a highlight), not a part of its
+own. Drawn in front of M it changes almost no pixel, takes a structure path from the budget
+and, being a shape of its own, splits M in two for a click that selects objects.
+
 With ``plain_background`` (an RGB tolerance; null = off), masks lying at least
 ``background_share`` inside the image's plain background (``stages.images.plain_background``:
 the border's colour, connected to the border) are left out, and the others lose what they
@@ -35,14 +42,25 @@ from stages.segment import load_masks
 log = logging.getLogger(__name__)
 
 BACKGROUND_LEVEL = -1
+# A piece of a mask lies within it: a mask half outside adds the other half, whatever its colour.
+PIECE_INSIDE = 0.95
+# A container showing less than this share of its pixels is the sum of the parts in front of
+# it (a house's silhouette under its wall, roof and door), and its colour that of all its
+# pixels. A sheep's silhouette shows its outline, 22 % of it.
+MIN_SHOWN = 0.1
 
 
 class LayerMasks(Stage):
-    VERSION = 3
+    VERSION = 4
     LIBRARIES = ("numpy",)
 
     def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5,
-                 plain_background: float | None = None, background_share: float = 0.8):
+                 plain_background: float | None = None, background_share: float = 0.8,
+                 same_colour: float | None = None):
+        for name, value in (("plain_background", plain_background), ("same_colour", same_colour)):
+            if value is not None and value <= 0:
+                raise UserError(f"layer_masks.{name} must be > 0 (an RGB distance) or null, got {value!r}")
+        self.same_colour = None if same_colour is None else float(same_colour)
         if plain_background is not None and plain_background <= 0:
             raise UserError(f"layer_masks.plain_background must be > 0 (an RGB distance) or null, got {plain_background!r}")
         self.plain_background = None if plain_background is None else float(plain_background)
@@ -55,26 +73,62 @@ class LayerMasks(Stage):
         self.inside_fraction = float(inside_fraction)
         self.background_share = float(background_share)
 
-    def place(self, candidate: BoxedMask, layers: list[list[BoxedMask]]) -> int | None:
-        """The layer ``candidate`` joins (``len(layers)`` = a new front layer), or None to drop it."""
-        layer = 0
+    def place(self, candidate: BoxedMask, layers: list[list[BoxedMask]]) -> tuple[int | None, BoxedMask | None]:
+        """(the layer ``candidate`` joins, ``len(layers)`` = a new front layer, or None to drop
+        it; the front-most mask it lies inside, None for none)."""
+        layer, container = 0, None
         while layer < len(layers):
             inside = False
+            front_share = 0
             for other in layers[layer]:
                 shared = candidate.intersection(other)
                 if shared == 0:
                     continue
                 union = candidate.area + other.area - shared
                 if shared / union > self.duplicate_iou:
-                    return None
+                    return None, None
                 if shared / other.area >= self.swallow_fraction and candidate.area > other.area:
-                    return None
+                    return None, None
                 if shared / candidate.area >= self.inside_fraction and candidate.area < other.area:
                     inside = True
+                    if shared > front_share:
+                        front_share, container = shared, other
             if not inside:
-                return layer
+                return layer, container
             layer += 1
-        return layer
+        return layer, container
+
+    def pieces(self, kept: list[np.ndarray], layer: list[int], container: list[int], image: np.ndarray) -> set[int]:
+        """The placed masks that are pieces of their container (``kept``: the placed masks back
+        to front, ``container[k]``: the index of the front-most mask mask k lies inside, -1 for
+        none): within it (``PIECE_INSIDE`` of their area) and of the colour it shows, the median
+        of ``image`` ((H, W, 3) in [0, 1]) over the mask against that over the container's
+        pixels that no mask of a later layer covers (all its pixels when under ``MIN_SHOWN``
+        of them), within ``same_colour``. What the container shows, not its own median: a
+        silhouette is mostly the part that fills it (a sheep's wool), and shows only its
+        outline, so the wool's stray curls are parts, not pieces."""
+        order = np.argsort(layer, kind="stable")
+        in_front = np.zeros(kept[0].shape, bool)
+        shown = [None] * len(kept)  # the pixels of each mask no mask of a later layer covers
+        for position in range(len(order) - 1, -1, -1):
+            k = order[position]
+            if position + 1 < len(order) and layer[order[position + 1]] > layer[k]:
+                in_front = np.logical_or.reduce([kept[j] for j in order[position + 1:]])
+            shown[k] = kept[k] & ~in_front
+        found = set()
+        for k, outer in enumerate(container):
+            if outer < 0:
+                continue
+            mask = kept[k]
+            if np.count_nonzero(mask & kept[outer]) < PIECE_INSIDE * np.count_nonzero(mask):
+                continue
+            # The colour the container's path will take (stages.color): that of the pixels it
+            # shows, or of all its pixels when it shows too few of them.
+            seen = shown[outer] if np.count_nonzero(shown[outer]) >= MIN_SHOWN * np.count_nonzero(kept[outer]) else kept[outer]
+            distance = np.linalg.norm(np.median(image[mask], axis=0) - np.median(image[seen], axis=0))
+            if distance <= self.same_colour:
+                found.add(k)
+        return found
 
     def run(self, masks: dict, image: dict | None = None) -> dict:
         stack = load_masks(masks)
@@ -88,6 +142,8 @@ class LayerMasks(Stage):
         background = BoxedMask.of(np.ones((height, width), bool))
         layers: list[list[BoxedMask]] = [[background]]
         members: list[list[int]] = [[-1]]
+        placed: dict[int, int] = {}  # id(placed mask) -> its index in the stack
+        inside_of: dict[int, int] = {}  # stack index -> the stack index of the front-most mask it lies inside, -1 for none
         for index in range(len(stack)):
             mask = stack[index]
             on_background = np.count_nonzero(mask & plain)
@@ -102,16 +158,23 @@ class LayerMasks(Stage):
             candidate = BoxedMask.of(mask)
             if candidate.area == 0:
                 continue
-            layer = self.place(candidate, layers)
+            layer, container = self.place(candidate, layers)
             if layer is None:
                 continue
+            inside_of[index] = -1 if container is None or container is background else placed[id(container)]
             if layer == len(layers):
                 layers.append([])
                 members.append([])
             layers[layer].append(candidate)
             members[layer].append(index)
+            placed[id(candidate)] = index
 
         order = [(layer, index) for layer, indices in enumerate(members) for index in indices if index >= 0]
+        if self.same_colour is not None and image is not None and order:
+            position = {index: k for k, (_, index) in enumerate(order)}
+            drop = self.pieces([stack[index] for _, index in order], [layer for layer, _ in order],
+                               [position.get(inside_of[index], -1) for _, index in order], image["image"])
+            order = [entry for k, entry in enumerate(order) if k not in drop]
         kept = [np.ones((height, width), bool)] + [stack[index] for _, index in order]
         return {
             "masks": pack(np.stack(kept)),

@@ -324,3 +324,23 @@ def test_hidden_parts_are_completed_under_the_masks_in_front():
 def test_structure_fits_the_completed_masks(tmp_path, image_file):
     result = run_pipeline(tmp_path / "run", tmp_path / "cache", f"input={image_file}", *FAST, "init_paths.complete_hidden=true")
     assert result["structure_paths"] >= 2
+
+
+def test_a_mask_of_the_colour_its_container_shows_is_a_piece_of_it():
+    """A body (coarse level) with a finer piece of its own colour, an eye of another colour;
+    and a black-outlined silhouette filled by white wool with a stray white curl: the curl is
+    white like most of the silhouette, but the silhouette shows only its black outline."""
+    image = np.full((SIZE, SIZE, 3), 0.9, np.float32)
+    body, piece, eye = box(4, 4, 28, 28), box(20, 6, 26, 12), disc(10, 20, 4)
+    image[body] = (0.9, 0.2, 0.2)
+    image[eye] = (0.1, 0.1, 0.1)
+    silhouette, wool, curl = box(34, 34, 62, 62), box(37, 37, 59, 59), box(35, 50, 37, 57) | box(35, 50, 40, 53)
+    image[silhouette] = 0.0
+    image[wool | curl] = 1.0
+    curl = curl & ~wool
+    masks = segmented([body, silhouette, wool, eye, piece, curl], [2, 2, 1, 1, 0, 0])
+    drawn = load_masks(LayerMasks(same_colour=0.1).run(masks=masks, image={"image": image}))
+    kept = [next(k for k, m in enumerate([body, silhouette, wool, eye, piece, curl]) if np.array_equal(d, m)) for d in drawn[1:]]
+    assert kept == [0, 1, 2, 3, 5]  # the piece of the body goes
+    off = load_masks(LayerMasks().run(masks=masks, image={"image": image}))
+    assert len(off) == 7  # null: the paper's rule keeps it
