@@ -41,6 +41,8 @@ def test_select_returns_exactly_the_object():
     assert select_object(scene, anchor, masks=masks) == [1, 3, 4]
     assert select_object(scene, path_at(scene, 50.5, 50.5, masks), masks=masks) == [2, 5]
     assert path_at(scene, 1.5, 62.5, masks) == 0  # only the background there
+    # A click on A where the straddling detail shows selects that detail, not A.
+    assert object_at(scene, 26.5, 26.5, masks=masks) == [6] and object_at(scene, 6.5, 25.5, masks=masks) == [1, 3, 4]
     with pytest.raises(ValueError, match="outside"):
         path_at(scene, 70, 5, masks)
 

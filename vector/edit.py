@@ -35,14 +35,21 @@ def path_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None, r
 
 def object_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None, inside: float = INSIDE,
               nested: bool = False) -> list[int]:
-    """The object under pixel (x, y): anchored at the front-most structure path there, or
-    at the front-most path of any role for scenes without structure paths (other tools'
-    SVGs); [] where no path covers the point."""
+    """The object of the path that pixel (x, y) shows: the object anchored at the front-most
+    structure path there when that path or one of its object's paths is what shows; else (a
+    detail straddling the object's border shows there, or the scene has no structure paths:
+    other tools' SVGs) the object anchored at the front-most path of any role. [] where no
+    path covers the point."""
     masks = scene_masks(scene) if masks is None else masks
-    index = path_at(scene, x, y, masks=masks)
-    if index < 0:
-        index = path_at(scene, x, y, masks=masks, role=None)
-    return select_object(scene, index, inside, masks, nested) if index >= 0 else []
+    front = path_at(scene, x, y, masks=masks, role=None)
+    if front < 0:
+        return []
+    anchor = path_at(scene, x, y, masks=masks)
+    if anchor >= 0:
+        chosen = select_object(scene, anchor, inside, masks, nested)
+        if front in chosen:
+            return chosen
+    return select_object(scene, front, inside, masks, nested)
 
 
 def select_object(scene: Scene, anchor: int, inside: float = INSIDE, masks: np.ndarray | None = None,
