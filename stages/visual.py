@@ -31,6 +31,13 @@ overlapping on at least ``merge_min_overlap`` pixels with RGBA fills within
 ``merge_colour_distance`` (L1) are merged into one traced path on top; then
 ``cleanup_iterations`` more steps. Lengths are pixels at 512 px, scaled to the canvas.
 
+``final_cleanup`` (not in the paper): the last round's paths are judged by the same
+removal rule too (no merging, no more steps): ``plain``, those lying mostly (half their
+pixels) on the input's plain background, slivers of its colour that mend anti-aliased
+edges and would be background drawn again in front of the objects; ``all``, every path, so
+an image that is done before the budget keeps no nearly invisible slivers (flat artwork
+keeps about a quarter of its paths, at some fidelity); ``none``, the paper.
+
 ``skip_after_idle`` (not in the paper): a middle round whose clean-up kept less than this
 share of the paths it added shows that no error region is left that a path survives on;
 the remaining middle rounds, which would add and remove as many, are skipped and the last
@@ -128,7 +135,11 @@ class VisualRefinement(Stage):
                  udf_distance: float | None = None, xing_weight: float = 0.0, contain_weight: float = 0.0,
                  outline: str = "polygon", fit_tolerance: float = 1.0, split_at_objects: bool = False,
                  contain_in: str = "segment", plain_background: float | None = None, plateau_tolerance: float = 0.0,
-                 plateau_window: int = 10, skip_after_idle: float = 0.0, device: str = "cpu"):
+                 plateau_window: int = 10, skip_after_idle: float = 0.0, final_cleanup: str = "none",
+                 device: str = "cpu"):
+        if final_cleanup not in ("none", "plain", "all"):
+            raise UserError(f"visual.final_cleanup must be none, plain or all, got {final_cleanup!r}")
+        self.final_cleanup = final_cleanup
         if not 0 <= skip_after_idle <= 1:
             raise UserError(f"visual.skip_after_idle must be in [0, 1], got {skip_after_idle!r}")
         self.skip_after_idle = float(skip_after_idle)
@@ -347,8 +358,18 @@ class VisualRefinement(Stage):
         crop = cov.crop(k)
         return (crop * outside[y0:y1, x0:x1]).sum() / crop.sum().clamp_min(1.0)
 
-    def remove_invisible(self, scene: Scene) -> int:
-        """Drop visual paths whose absence changes the render by <= the threshold."""
+    def mostly_on_plain_background(self, scene: Scene) -> set[int]:
+        """Indices of the paths with at least half their pixels on the input's plain background."""
+        from vector.raster import scene_masks
+
+        masks = scene_masks(scene)
+        areas = masks.reshape(len(masks), -1).sum(1)
+        on_plain = (masks & self._plain).reshape(len(masks), -1).sum(1)
+        return {k for k in range(len(scene)) if areas[k] and on_plain[k] >= 0.5 * areas[k]}
+
+    def remove_invisible(self, scene: Scene, among: set[int] | None = None) -> int:
+        """Drop visual paths (of the indices ``among``, None = all) whose absence changes the
+        render by <= the threshold."""
         import torch
 
         from vector.raster import removal_change, scene_coverage
@@ -362,7 +383,7 @@ class VisualRefinement(Stage):
             removed: set[int] = set()
             # One path at a time, each judged in the render left by the removals before it.
             for k, path in enumerate(scene.paths):
-                if path.frozen:
+                if path.frozen or (among is not None and k not in among):
                     continue
                 kept = cov.only([j not in removed for j in range(len(scene))])
                 if removal_change(kept, fills, self._bg, k) <= threshold:
@@ -476,6 +497,10 @@ class VisualRefinement(Stage):
                 removed = self.remove_invisible(scene)
                 merged = self.merge_similar(scene)
                 losses += self.optimise(scene, target, self.cleanup_iterations, f"clean-up {round_index}")
+            elif last and self.final_cleanup == "all":
+                removed = self.remove_invisible(scene)
+            elif last and self.final_cleanup == "plain" and self._plain is not None:
+                removed = self.remove_invisible(scene, self.mostly_on_plain_background(scene))
             kept = len(scene) - len(before)
             idle = blocks is None and not last and added > 0 and kept < self.skip_after_idle * added
             history.append({"round": round_index, "added": added, "removed": removed, "merged": merged,

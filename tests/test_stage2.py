@@ -142,6 +142,44 @@ def test_removal_drops_a_path_hidden_behind_an_opaque_one():
     assert hidden_id not in [p.id for p in scene.paths] and len(scene) == 3
 
 
+def test_the_final_clean_up_leaves_no_path_it_would_remove():
+    from vector.raster import render_scene
+
+    picture = render_scene(simple_scene()).detach().numpy().copy()
+    picture[10:20, 10:20] = (0.1, 0.2, 0.7)
+    picture[40:50, 30:44] = (0.7, 0.2, 0.1)
+
+    def result(final):  # a picture done with two paths, asked for 30: the last round adds slivers
+        stage = VisualRefinement(num_paths=30, rounds=2, iterations=20, cleanup_iterations=5, final_cleanup=final)
+        out = stage.run(scene=simple_scene().to_arrays(), image={"image": picture.astype(np.float32)})
+        return Scene.from_arrays(out), out["rounds"][-1]
+
+    kept, last = result("none")
+    cleaned, final = result("all")
+    assert last["removed"] == 0 and final["removed"] > 0 and len(cleaned) == len(kept) - final["removed"]
+    judge = refinement()
+    judge._area = (64 / 512) ** 2
+    assert judge.remove_invisible(cleaned) == 0 < judge.remove_invisible(kept)
+    error = [float(((render_scene(s).detach().numpy() - picture) ** 2).mean()) for s in (kept, cleaned)]
+    assert error[1] <= error[0] + 1e-4
+
+
+def test_the_plain_clean_up_judges_only_the_paths_on_the_plain_background():
+    scene = simple_scene()
+    scene.append(square(20, 20, 20), (0.8, 0.1, 0.1, 1.0), layer=1, frozen=True)     # an object
+    scene.append(square(46, 25, 3), (0.9, 0.9, 0.9, 1.0), layer=2, role="visual")  # grey, on the background
+    scene.append(square(25, 25, 3), (0.8, 0.1, 0.1, 1.0), layer=2, role="visual")  # red, on the object
+    stage = refinement()
+    stage._plain = np.ones((64, 64), bool)
+    stage._plain[20:40, 20:40] = False
+    assert stage.mostly_on_plain_background(scene) == {0, 2}
+    sliver, inner = scene.paths[2].id, scene.paths[3].id
+    assert stage.remove_invisible(scene, stage.mostly_on_plain_background(scene)) == 1
+    assert sliver not in [p.id for p in scene.paths] and inner in [p.id for p in scene.paths]
+    with pytest.raises(Exception, match="final_cleanup"):
+        VisualRefinement(num_paths=4, final_cleanup="yes")
+
+
 def test_merging_joins_overlapping_paths_of_one_colour():
     scene = simple_scene()
     scene.append(square(10, 10, 20), (0.2, 0.5, 0.8, 1.0), layer=1, role="visual")
