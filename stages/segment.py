@@ -177,12 +177,16 @@ def merge_regions(labels: np.ndarray, image: np.ndarray, thresholds: list[float]
     return results
 
 
-def absorb_regions(labels: np.ndarray, min_radius: float, min_area: float) -> np.ndarray:
+def absorb_regions(labels: np.ndarray, min_radius: float, min_area: float, image: np.ndarray | None = None) -> np.ndarray:
     """The label image with every region thinner than ``min_radius`` px (the radius of the
-    largest disc inside it) or smaller than ``min_area`` px given to its neighbours: each
-    of its pixels takes the label of the nearest pixel of a region that stays. A vein
-    across a wing goes, and the wing's two sides touch; a face's eyes go into the face.
-    The largest region always stays."""
+    largest disc inside it) or smaller than ``min_area`` px given to its neighbours. A thin
+    region's pixels each take the label of the nearest pixel of a region that stays: a vein
+    across a wing goes, and the wing's two sides touch. A small one, with ``image`` ((H, W, 3)
+    in [0, 1]), goes whole to the neighbour whose mean colour is nearest, smallest first, and
+    stays once what it gathered reaches ``min_area``: the teeth and gaps of a mouth, each too
+    small, make one mouth, where nearest pixels would share them out to the face around; an
+    eye, with no neighbour but its face, goes into the face. Without ``image`` small regions
+    go by nearest pixel too. The largest region always stays."""
     from scipy import ndimage
 
     labels = np.unique(labels, return_inverse=True)[1].reshape(labels.shape)
@@ -195,13 +199,72 @@ def absorb_regions(labels: np.ndarray, min_radius: float, min_area: float) -> np
     edge[:, 1:] |= labels[:, 1:] != labels[:, :-1]
     depth = ndimage.distance_transform_edt(~edge) + 0.5  # an edge pixel is half a pixel deep
     radius = np.asarray(ndimage.maximum(depth, labels, np.arange(count)), dtype=np.float64)
-    gone = (radius < min_radius) | (areas < min_area)
-    gone[int(np.argmax(areas))] = False
-    removed = gone[labels]
-    if not removed.any():
-        return labels
-    nearest = ndimage.distance_transform_edt(removed, return_distances=False, return_indices=True)
-    return labels[nearest[0], nearest[1]]
+    thin = radius < min_radius
+    small = (areas < min_area) & ~thin
+    largest = int(np.argmax(areas))
+    thin[largest] = small[largest] = False
+    if image is None:
+        thin, small = thin | small, np.zeros_like(small)
+    if thin.any():
+        removed = thin[labels]
+        nearest = ndimage.distance_transform_edt(removed, return_distances=False, return_indices=True)
+        labels = labels[nearest[0], nearest[1]]
+    if small.any():
+        labels = _merge_small(labels, image, np.flatnonzero(small), min_area)
+    return labels
+
+
+def _merge_small(labels: np.ndarray, image: np.ndarray, small: np.ndarray, min_area: float) -> np.ndarray:
+    """``labels`` with each region of ``small`` (smallest first) merged whole into the
+    neighbour of nearest mean colour, unless merges into it already made it ``min_area``."""
+    count = int(labels.max()) + 1
+    areas = np.bincount(labels.ravel(), minlength=count).astype(np.float64)
+    sums = np.stack([np.bincount(labels.ravel(), weights=image[..., c].ravel(), minlength=count)
+                     for c in range(image.shape[2])], axis=1)
+    pairs = np.concatenate([np.stack([labels[:, :-1].ravel(), labels[:, 1:].ravel()], 1),
+                            np.stack([labels[:-1, :].ravel(), labels[1:, :].ravel()], 1)])
+    pairs = np.unique(np.sort(pairs[pairs[:, 0] != pairs[:, 1]], axis=1), axis=0)
+    neighbours: list[set[int]] = [set() for _ in range(count)]
+    for a, b in pairs.tolist():
+        neighbours[a].add(b)
+        neighbours[b].add(a)
+    parent = np.arange(count)
+    for region in sorted((int(r) for r in small if areas[r] > 0), key=lambda r: areas[r]):
+        if parent[region] != region or areas[region] >= min_area or not neighbours[region]:
+            continue
+        colour = sums[region] / areas[region]
+        into = min(neighbours[region], key=lambda n: (float(np.linalg.norm(sums[n] / areas[n] - colour)), n))
+        parent[region] = into
+        areas[into] += areas[region]
+        sums[into] += sums[region]
+        for n in neighbours[region]:
+            neighbours[n].discard(region)
+            if n != into:
+                neighbours[n].add(into)
+                neighbours[into].add(n)
+        neighbours[into].discard(into)
+        neighbours[region] = set()
+    while True:  # path compression
+        following = parent[parent]
+        if np.array_equal(following, parent):
+            break
+        parent = following
+    return parent[labels]
+
+
+def colour_labels(image: np.ndarray) -> np.ndarray:
+    """One label (int (H, W)) per colour of ``image`` (RGB in [0, 1]) in 8-bit steps."""
+    codes = np.round(np.asarray(image, np.float64) * 255).astype(np.int64)
+    return np.unique((codes[..., 0] * 256 + codes[..., 1]) * 256 + codes[..., 2], return_inverse=True)[1].reshape(codes.shape[:2])
+
+
+def is_flat(image: np.ndarray, min_area: float = 100.0, share: float = 0.5, labels: np.ndarray | None = None) -> bool:
+    """Whether ``image`` is flat artwork: its pieces of one exact colour of ``min_area`` px
+    (at 512) or more cover ``share`` of it. A photo, or a blurred level, is not."""
+    labels = colour_labels(image) if labels is None else labels
+    flat = sum(int(piece.sum()) for piece in pieces_of_labels(labels, max(min_area * length_scale(image) ** 2, 1)))
+    # pieces_of_labels fills holes, so a region around others counts them too: bound it.
+    return min(flat, labels.size) >= share * labels.size
 
 
 class FlatSegmenter(Segmenter):
@@ -230,13 +293,8 @@ class FlatSegmenter(Segmenter):
         self.fallback = FelzenszwalbSegmenter(scale, sigma, min_size, min_area)
 
     def segment(self, image):
-        codes = np.round(np.asarray(image, np.float64) * 255).astype(np.int64)
-        key = np.unique((codes[..., 0] * 256 + codes[..., 1]) * 256 + codes[..., 2], return_inverse=True)[1]
-        labels = key.reshape(codes.shape[:2])
-        min_area = self.min_area * length_scale(image) ** 2
-        flat = sum(int(piece.sum()) for piece in pieces_of_labels(labels, max(min_area, 1)))
-        # pieces_of_labels fills holes, so a region around others counts them too: bound it.
-        if min(flat, labels.size) < self.flat_share * labels.size:
+        labels = colour_labels(image)
+        if not is_flat(image, self.min_area, self.flat_share, labels):
             return self.fallback.segment(image)
         if self.min_radius:
             from skimage.measure import label

@@ -176,7 +176,7 @@ class RegionSimplifier(Simplifier):
                               min_size=max(1, int(round(self.min_size * factor ** 2))), channel_axis=-1)
         result = [labels]
         for radius, area, distance in zip(self.radii, self.areas, self.colour_distance):
-            labels = absorb_regions(labels, radius * factor, area * factor ** 2)
+            labels = absorb_regions(labels, radius * factor, area * factor ** 2, image)
             labels = merge_regions(labels, image, [distance])[0]
             result.append(labels)
         return result

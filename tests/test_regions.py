@@ -47,6 +47,23 @@ def test_absorbing_gives_thin_and_small_regions_to_their_neighbours():
     np.testing.assert_array_equal(absorb_regions(labels, 0.0, 0.0) == 2, labels == 2)  # nothing to absorb
 
 
+def test_small_regions_go_whole_to_the_neighbour_of_nearest_colour():
+    """A blue face with a mouth of four white and grey bars, each too small for the level, the
+    mouth not: the bars make one mouth; by nearest pixel they would vanish into the face."""
+    image = np.zeros((40, 40, 3), np.float32)
+    image[:] = (0.3, 0.6, 0.9)
+    labels = np.zeros((40, 40), np.int64)
+    for k in range(4):
+        labels[20:30, 8 + 6 * k: 14 + 6 * k] = k + 1          # 60 px each, 240 together
+        image[20:30, 8 + 6 * k: 14 + 6 * k] = (0.95, 0.95, 0.95) if k % 2 == 0 else (0.8, 0.84, 0.87)
+    out = absorb_regions(labels, 0.0, 100, image)
+    mouth = labels > 0
+    assert len(np.unique(out[mouth])) == 1 and out[25, 10] != out[0, 0]
+    assert len(np.unique(absorb_regions(labels, 0.0, 100))) == 1       # by nearest pixel: all face
+    lone = absorb_regions(np.where(labels == 1, 1, 0), 0.0, 100, image)  # one bar alone joins the face
+    assert len(np.unique(lone)) == 1
+
+
 def test_region_levels_nest_and_the_coarsest_holds_whole_objects():
     image = face_image()
     simplifier = RegionSimplifier()
