@@ -11,7 +11,9 @@ each mask M of a layer, with I = |U and M|:
   one in front if this was the front one);
 - no rule fired for any M of the layer: U joins it.
 
-With ``same_colour`` (an RGB distance; null = off, the paper) and the input image, a placed
+With ``same_colour`` (an RGB distance; null = off, the paper) and an input image of flat
+artwork (``stages.segment.is_flat``: in a photo, two neighbouring regions of one median
+colour still differ in texture), a placed
 mask lying within the front-most mask M it is inside, with the colour M shows (the median of
 the input over it, against that over M's pixels that no later layer covers), is dropped: it
 is a piece of M that a finer level cut out (a body split by a highlight), not a part of its
@@ -37,7 +39,7 @@ import numpy as np
 
 from pipeline import Stage, UserError
 from stages.masks import BoxedMask, pack
-from stages.segment import load_masks
+from stages.segment import is_flat, load_masks
 
 log = logging.getLogger(__name__)
 
@@ -170,7 +172,7 @@ class LayerMasks(Stage):
             placed[id(candidate)] = index
 
         order = [(layer, index) for layer, indices in enumerate(members) for index in indices if index >= 0]
-        if self.same_colour is not None and image is not None and order:
+        if self.same_colour is not None and image is not None and order and is_flat(image["image"]):
             position = {index: k for k, (_, index) in enumerate(order)}
             drop = self.pieces([stack[index] for _, index in order], [layer for layer, _ in order],
                                [position.get(inside_of[index], -1) for _, index in order], image["image"])

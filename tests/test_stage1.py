@@ -344,3 +344,6 @@ def test_a_mask_of_the_colour_its_container_shows_is_a_piece_of_it():
     assert kept == [0, 1, 2, 3, 5]  # the piece of the body goes
     off = load_masks(LayerMasks().run(masks=masks, image={"image": image}))
     assert len(off) == 7  # null: the paper's rule keeps it
+    grain = np.random.default_rng(0).normal(0, 0.01, image.shape).astype(np.float32)
+    photo = load_masks(LayerMasks(same_colour=0.1).run(masks=masks, image={"image": np.clip(image + grain, 0, 1)}))
+    assert len(photo) == 7  # not flat artwork: a region of one median colour may still be a part
