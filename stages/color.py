@@ -77,17 +77,23 @@ class ColourFit(Stage):
 class DominantColour(ColourFit):
     """``min_visible``: when less than this share of a path's pixels is visible, its colour
     comes from all its pixels (a few leftover slivers say little about a large shape;
-    0 gives the paper's rule exactly). ``plain_background`` (an RGB tolerance, null = off):
+    0 gives the paper's rule exactly). ``flat_min_visible`` (null = ``min_visible``) takes
+    its place on flat artwork (``stages.segment.is_flat``), where what a path shows is its
+    colour even when it is little: a sheep's silhouette shows only its black outline, 22 %
+    of it, around the wool and face in front. ``plain_background`` (an RGB tolerance, null = off):
     the full-canvas background path takes the colour of the image's plain background
     (``stages.images.plain_background``) when it has one."""
 
     VERSION = 3
 
-    def __init__(self, k: int = 80, seed: int = 0, min_visible: float = 0.25, plain_background: float | None = None):
+    def __init__(self, k: int = 80, seed: int = 0, min_visible: float = 0.25, plain_background: float | None = None,
+                 flat_min_visible: float | None = None):
         super().__init__(k, seed)
-        if not 0 <= min_visible <= 1:
-            raise UserError(f"color.min_visible must be in [0, 1], got {min_visible!r}")
+        for name, value in (("min_visible", min_visible), ("flat_min_visible", flat_min_visible)):
+            if value is not None and not 0 <= value <= 1:
+                raise UserError(f"color.{name} must be in [0, 1], got {value!r}")
         self.min_visible = float(min_visible)
+        self.flat_min_visible = None if flat_min_visible is None else float(flat_min_visible)
         self.plain_background = None if plain_background is None else float(plain_background)
 
     def fit(self, scene, image, quantised, labels, palette):
@@ -96,6 +102,11 @@ class DominantColour(ColourFit):
         from vector.raster import scene_masks
 
         drawn = scene_masks(scene)
+        min_visible = self.min_visible
+        if self.flat_min_visible is not None:
+            from stages.segment import is_flat
+
+            min_visible = self.flat_min_visible if is_flat(image) else self.min_visible
         plain = np.zeros(drawn.shape[1:], bool)
         if self.plain_background is not None:
             from stages.images import plain_background
@@ -104,7 +115,7 @@ class DominantColour(ColourFit):
         covered_in_front = np.zeros(drawn.shape[1:], bool)
         for k in range(len(scene) - 1, -1, -1):
             visible = drawn[k] & ~covered_in_front
-            enough = visible.any() and visible.sum() >= self.min_visible * drawn[k].sum()
+            enough = visible.any() and visible.sum() >= min_visible * drawn[k].sum()
             region = visible if enough else drawn[k]
             if k == 0 and plain.any() and drawn[0].all():
                 region = plain  # the full-canvas background path takes the plain background's colour

@@ -48,7 +48,7 @@ BACKGROUND_LEVEL = -1
 PIECE_INSIDE = 0.95
 # A container showing less than this share of its pixels is the sum of the parts in front of
 # it (a house's silhouette under its wall, roof and door), and its colour that of all its
-# pixels. A sheep's silhouette shows its outline, 22 % of it.
+# pixels, as the colour stage's flat_min_visible has it. A sheep's silhouette shows its outline, 22 % of it.
 MIN_SHOWN = 0.1
 
 

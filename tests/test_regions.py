@@ -158,6 +158,29 @@ def test_background_path_takes_the_plain_background_colour():
     assert not torch.allclose(scene.paths[0].fill[:3], torch.ones(3))
 
 
+def test_on_flat_artwork_an_outline_shows_its_silhouette_colour():
+    """A black silhouette (1) with white wool (2) in front: it shows only its outline, 16 % of
+    it. On flat artwork the outline is its colour; in a photo (grain) all its pixels vote."""
+    image = np.ones((64, 64, 3), np.float32)
+    image[10:54, 10:54] = 0.0
+    image[12:52, 12:52] = 1.0                             # white wool inside a 2 px black outline
+    scene = Scene(64, 64)
+    scene.append(polygon_to_points([[-1, -1], [65, -1], [65, 65], [-1, 65]]), [0, 0, 0, 1], layer=0)
+    scene.append(polygon_to_points([[10, 10], [54, 10], [54, 54], [10, 54]]), [0, 0, 0, 1], layer=1)
+    scene.append(polygon_to_points([[12, 12], [52, 12], [52, 52], [12, 52]]), [0, 0, 0, 1], layer=2)
+    palette = np.array([[1.0, 1.0, 1.0], [0.0, 0.0, 0.0]])
+
+    def silhouette(picture, **settings):
+        labels = (picture.mean(-1) < 0.5).astype(np.int64)
+        DominantColour(**settings).fit(scene, picture, palette[labels], labels, palette)
+        return scene.paths[1].fill[:3]
+
+    assert torch.allclose(silhouette(image, flat_min_visible=0.1), torch.zeros(3))
+    assert torch.allclose(silhouette(image), torch.ones(3))      # 0.25: all its pixels, mostly wool
+    grain = np.random.default_rng(0).normal(0, 0.02, image.shape).astype(np.float32)
+    assert torch.allclose(silhouette(np.clip(image + grain, 0, 1), flat_min_visible=0.1), torch.ones(3))
+
+
 def test_a_level_that_is_not_flat_is_segmented_by_felzenszwalb():
     from conftest import blocks_image
 
