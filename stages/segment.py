@@ -106,13 +106,9 @@ class HierarchicalSegmenter(Segmenter):
         return merge_regions(superpixels, image, self.thresholds)
 
 
-def merge_regions(labels: np.ndarray, image: np.ndarray, thresholds: list[float]) -> list[np.ndarray]:
-    """Greedy merging of adjacent regions by mean colour distance.
-
-    Returns one label image per threshold (ascending): the partition reached just before
-    the first merge whose distance exceeds that threshold.
-    """
-    labels = np.unique(labels, return_inverse=True)[1].reshape(labels.shape)
+def region_graph(labels: np.ndarray, image: np.ndarray):
+    """The region adjacency graph of ``labels`` (int (H, W), values 0..n-1) over ``image``:
+    (pixel counts (n,), colour sums (n, C), neighbour sets per region, the adjacent pairs (m, 2))."""
     count = int(labels.max()) + 1
     sizes = np.bincount(labels.ravel(), minlength=count).astype(np.float64)
     sums = np.stack([np.bincount(labels.ravel(), weights=image[..., c].ravel(), minlength=count)
@@ -126,6 +122,28 @@ def merge_regions(labels: np.ndarray, image: np.ndarray, thresholds: list[float]
     for a, b in pairs.tolist():
         neighbours[a].add(b)
         neighbours[b].add(a)
+    return sizes, sums, neighbours, pairs
+
+
+def roots(parent: np.ndarray) -> np.ndarray:
+    """Each entry's root in a union-find ``parent`` table (path compression over the whole table)."""
+    parent = parent.copy()
+    while True:
+        following = parent[parent]
+        if np.array_equal(following, parent):
+            return parent
+        parent = following
+
+
+def merge_regions(labels: np.ndarray, image: np.ndarray, thresholds: list[float]) -> list[np.ndarray]:
+    """Greedy merging of adjacent regions by mean colour distance.
+
+    Returns one label image per threshold (ascending): the partition reached just before
+    the first merge whose distance exceeds that threshold.
+    """
+    labels = np.unique(labels, return_inverse=True)[1].reshape(labels.shape)
+    count = int(labels.max()) + 1
+    sizes, sums, neighbours, pairs = region_graph(labels, image)
     parent = np.arange(count)
     version = [0] * count
     alive = [True] * count
@@ -138,13 +156,7 @@ def merge_regions(labels: np.ndarray, image: np.ndarray, thresholds: list[float]
     results = []
 
     def snapshot():
-        roots = parent.copy()
-        while True:  # path compression over the whole table
-            following = roots[roots]
-            if np.array_equal(following, roots):
-                break
-            roots = following
-        results.append(roots[labels])
+        results.append(roots(parent)[labels])
 
     pending = list(thresholds)
     while heap and pending:
@@ -217,18 +229,8 @@ def absorb_regions(labels: np.ndarray, min_radius: float, min_area: float, image
 def _merge_small(labels: np.ndarray, image: np.ndarray, small: np.ndarray, min_area: float) -> np.ndarray:
     """``labels`` with each region of ``small`` (smallest first) merged whole into the
     neighbour of nearest mean colour, unless merges into it already made it ``min_area``."""
-    count = int(labels.max()) + 1
-    areas = np.bincount(labels.ravel(), minlength=count).astype(np.float64)
-    sums = np.stack([np.bincount(labels.ravel(), weights=image[..., c].ravel(), minlength=count)
-                     for c in range(image.shape[2])], axis=1)
-    pairs = np.concatenate([np.stack([labels[:, :-1].ravel(), labels[:, 1:].ravel()], 1),
-                            np.stack([labels[:-1, :].ravel(), labels[1:, :].ravel()], 1)])
-    pairs = np.unique(np.sort(pairs[pairs[:, 0] != pairs[:, 1]], axis=1), axis=0)
-    neighbours: list[set[int]] = [set() for _ in range(count)]
-    for a, b in pairs.tolist():
-        neighbours[a].add(b)
-        neighbours[b].add(a)
-    parent = np.arange(count)
+    areas, sums, neighbours, _ = region_graph(labels, image)
+    parent = np.arange(len(areas))
     for region in sorted((int(r) for r in small if areas[r] > 0), key=lambda r: areas[r]):
         if parent[region] != region or areas[region] >= min_area or not neighbours[region]:
             continue
@@ -244,12 +246,7 @@ def _merge_small(labels: np.ndarray, image: np.ndarray, small: np.ndarray, min_a
                 neighbours[into].add(n)
         neighbours[into].discard(into)
         neighbours[region] = set()
-    while True:  # path compression
-        following = parent[parent]
-        if np.array_equal(following, parent):
-            break
-        parent = following
-    return parent[labels]
+    return roots(parent)[labels]
 
 
 def colour_labels(image: np.ndarray) -> np.ndarray:
