@@ -13,11 +13,10 @@ each mask M of a layer, with I = |U and M|:
 
 With ``same_colour`` (an RGB distance; null = off, the paper) and an input image of flat
 artwork (``stages.segment.is_flat``: in a photo, two neighbouring regions of one median
-colour still differ in texture), a placed
-mask lying within the front-most mask M it is inside, with the colour M shows (the median of
-the input over it, against that over M's pixels that no later layer covers), is dropped: it
-is a piece of M that a finer level cut out (a body split by a highlight), not a part of its
-own. Drawn in front of M it changes almost no pixel, takes a structure path from the budget
+colour still differ in texture), a placed mask lying within the front-most mask M it is
+inside, with the colour M shows (the median of the input over it, against that over M's
+pixels that no later layer covers), is dropped: it is a piece of M that a finer level cut
+out (a body split by a highlight), not a part of its own. Drawn in front of M it changes almost no pixel, takes a structure path from the budget
 and, being a shape of its own, splits M in two for a click that selects objects.
 
 With ``plain_background`` (an RGB tolerance; null = off), masks lying at least
@@ -48,7 +47,8 @@ BACKGROUND_LEVEL = -1
 PIECE_INSIDE = 0.95
 # A container showing less than this share of its pixels is the sum of the parts in front of
 # it (a house's silhouette under its wall, roof and door), and its colour that of all its
-# pixels, as the colour stage's flat_min_visible has it. A sheep's silhouette shows its outline, 22 % of it.
+# pixels, as the colour stage's flat_min_visible has it. A sheep's silhouette shows its
+# outline, 22 % of it.
 MIN_SHOWN = 0.1
 
 
@@ -63,8 +63,6 @@ class LayerMasks(Stage):
             if value is not None and value <= 0:
                 raise UserError(f"layer_masks.{name} must be > 0 (an RGB distance) or null, got {value!r}")
         self.same_colour = None if same_colour is None else float(same_colour)
-        if plain_background is not None and plain_background <= 0:
-            raise UserError(f"layer_masks.plain_background must be > 0 (an RGB distance) or null, got {plain_background!r}")
         self.plain_background = None if plain_background is None else float(plain_background)
         for name, value in (("duplicate_iou", duplicate_iou), ("swallow_fraction", swallow_fraction),
                             ("inside_fraction", inside_fraction), ("background_share", background_share)):
