@@ -106,7 +106,8 @@ class DominantColour(ColourFit):
         if self.flat_min_visible is not None:
             from stages.segment import is_flat
 
-            min_visible = self.flat_min_visible if is_flat(image) else self.min_visible
+            if is_flat(image):
+                min_visible = self.flat_min_visible
         plain = np.zeros(drawn.shape[1:], bool)
         if self.plain_background is not None:
             from stages.images import plain_background

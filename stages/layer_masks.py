@@ -107,14 +107,14 @@ class LayerMasks(Stage):
         of them), within ``same_colour``. What the container shows, not its own median: a
         silhouette is mostly the part that fills it (a sheep's wool), and shows only its
         outline, so the wool's stray curls are parts, not pieces."""
-        order = np.argsort(layer, kind="stable")
-        in_front = np.zeros(kept[0].shape, bool)
         shown = [None] * len(kept)  # the pixels of each mask no mask of a later layer covers
-        for position in range(len(order) - 1, -1, -1):
-            k = order[position]
-            if position + 1 < len(order) and layer[order[position + 1]] > layer[k]:
-                in_front = np.logical_or.reduce([kept[j] for j in order[position + 1:]])
-            shown[k] = kept[k] & ~in_front
+        in_front = np.zeros(kept[0].shape, bool)
+        for value in sorted(set(layer), reverse=True):
+            members = [k for k, v in enumerate(layer) if v == value]
+            for k in members:
+                shown[k] = kept[k] & ~in_front
+            for k in members:
+                in_front |= kept[k]
         found = set()
         for k, outer in enumerate(container):
             if outer < 0:
