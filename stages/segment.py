@@ -8,6 +8,7 @@ layering stage. Lengths and areas are given for a 512 px canvas and scaled.
 """
 from __future__ import annotations
 
+import hashlib
 import heapq
 import logging
 from pathlib import Path
@@ -255,13 +256,25 @@ def colour_labels(image: np.ndarray) -> np.ndarray:
     return np.unique((codes[..., 0] * 256 + codes[..., 1]) * 256 + codes[..., 2], return_inverse=True)[1].reshape(codes.shape[:2])
 
 
+_FLAT: dict[tuple, bool] = {}  # is_flat's answers by the image's digest
+
+
 def is_flat(image: np.ndarray, min_area: float = 100.0, share: float = 0.5, labels: np.ndarray | None = None) -> bool:
     """Whether ``image`` is flat artwork: its pieces of one exact colour of ``min_area`` px
-    (at 512) or more cover ``share`` of it. A photo, or a blurred level, is not."""
-    labels = colour_labels(image) if labels is None else labels
-    flat = sum(int(piece.sum()) for piece in pieces_of_labels(labels, max(min_area * length_scale(image) ** 2, 1)))
-    # pieces_of_labels fills holes, so a region around others counts them too: bound it.
-    return min(flat, labels.size) >= share * labels.size
+    (at 512) or more cover ``share`` of it. A photo, or a blurred level, is not.
+
+    The answer is kept by the image's content: the segmenter, the layering and the colour
+    fit all ask it of the input, and on a 512 px photo it takes a second."""
+    image = np.ascontiguousarray(image)
+    key = (hashlib.sha1(image.view(np.uint8)).hexdigest(), image.shape, image.dtype.str, float(min_area), float(share))
+    if key not in _FLAT:
+        labels = colour_labels(image) if labels is None else labels
+        flat = sum(int(piece.sum()) for piece in pieces_of_labels(labels, max(min_area * length_scale(image) ** 2, 1)))
+        if len(_FLAT) >= 64:
+            _FLAT.clear()
+        # pieces_of_labels fills holes, so a region around others counts them too: bound it.
+        _FLAT[key] = min(flat, labels.size) >= share * labels.size
+    return _FLAT[key]
 
 
 class FlatSegmenter(Segmenter):
