@@ -306,47 +306,54 @@ class FrozenPart:
 
 
 class _Over(torch.autograd.Function):
-    """Composite coverage blocks back to front over a background, 'over' rule."""
+    """Composite coverage blocks back to front over a background, 'over' rule.
+
+    The walk over the paths is bound by the cost of launching many small operations, not
+    by arithmetic, so it launches as few as it can: the forward pass keeps each path's
+    opacity block and colour change for the way back, and the per-path sums are stacked
+    once at the end instead of written one by one.
+    """
 
     @staticmethod
     def forward(ctx, values, colours, alphas, background, boxes, offsets):
         image = background.clone()
-        below = []
+        blocks = []
         for k, (x0, y0, x1, y1) in enumerate(boxes):
             if x1 <= x0 or y1 <= y0:
-                below.append(None)
                 continue
             h, w = y1 - y0, x1 - x0
             a = values[offsets[k]: offsets[k] + h * (w + 1)].view(h, w + 1)[:, :w, None] * alphas[k]
             crop = image[y0:y1, x0:x1]
-            below.append(crop.clone())
+            blocks.append((k, a, colours[k] - crop))  # c_k - I_(k-1)
             crop.lerp_(colours[k], a)  # crop (1 - a) + a c in one kernel
-        ctx.save_for_backward(values, colours, alphas)
-        ctx.below, ctx.boxes, ctx.offsets = below, boxes, offsets
+        ctx.save_for_backward(values, alphas)
+        ctx.blocks, ctx.boxes, ctx.offsets, ctx.colours = blocks, boxes, offsets, colours.shape
         return image
 
     @staticmethod
     def backward(ctx, grad_image):
-        values, colours, alphas = ctx.saved_tensors
+        values, alphas = ctx.saved_tensors
         grad = grad_image.clone()
         grad_values = torch.zeros_like(values)
-        grad_colours = torch.zeros_like(colours)
-        grad_alphas = torch.zeros_like(alphas)
-        for k in range(len(ctx.boxes) - 1, -1, -1):
+        drawn, per_alpha, per_colour = [], [], []
+        for k, a, change in reversed(ctx.blocks):
             x0, y0, x1, y1 = ctx.boxes[k]
-            if x1 <= x0 or y1 <= y0:
-                continue
             h, w = y1 - y0, x1 - x0
             start = ctx.offsets[k]
-            cov = values[start: start + h * (w + 1)].view(h, w + 1)[:, :w]
-            a = cov[..., None] * alphas[k]
             g = grad[y0:y1, x0:x1]
-            grad_a = (g * (colours[k] - ctx.below[k])).sum(-1)
-            grad_values[start: start + h * (w + 1)].view(h, w + 1)[:, :w] = grad_a * alphas[k]
-            grad_alphas[k] = (grad_a * cov).sum()
-            grad_colours[k] = (g * a).sum((0, 1))
+            grad_a = (g * change).sum(-1)  # dI/d(alpha_k) = T_k (c_k - I_(k-1))
+            torch.mul(grad_a, alphas[k], out=grad_values[start: start + h * (w + 1)].view(h, w + 1)[:, :w])
+            drawn.append(k)
+            per_alpha.append((grad_a * values[start: start + h * (w + 1)].view(h, w + 1)[:, :w]).sum())
+            per_colour.append((g * a).sum((0, 1)))  # dI/dc_k = T_k a_k
             g.addcmul_(g, a, value=-1.0)  # g (1 - a)
-        ctx.below = None
+        grad_colours = values.new_zeros(ctx.colours)
+        grad_alphas = torch.zeros_like(alphas)
+        if drawn:
+            index = torch.tensor(drawn, device=values.device)
+            grad_colours.index_copy_(0, index, torch.stack(per_colour))
+            grad_alphas.index_copy_(0, index, torch.stack(per_alpha))
+        ctx.blocks = None
         return grad_values, grad_colours, grad_alphas, grad, None, None
 
 
