@@ -28,6 +28,7 @@ import torch
 
 SAMPLES = 8  # polyline points per cubic segment
 FILL_RULES = ("nonzero", "evenodd")
+_NO_KEY = torch.iinfo(torch.long).max  # no candidate within 1 px
 
 
 @dataclass
@@ -85,20 +86,21 @@ def _check(points: Sequence[torch.Tensor], sizes: list[list[int]], ids: Sequence
             raise ValueError(f"{name}: points must be (3S, 2) with S >= 1 segments, got {tuple(p.shape)}")
         if sum(sizes[k]) != p.shape[0] // 3 or min(sizes[k]) < 1:
             raise ValueError(f"{name}: contour sizes {sizes[k]} do not split its {p.shape[0] // 3} segments")
-    # One test for all paths (a test per path costs more than the check is worth each step).
-    if not bool(torch.isfinite(torch.cat([p.detach().reshape(-1) for p in points])).all()):
-        bad = next(k for k, p in enumerate(points) if not torch.isfinite(p).all())
-        raise ValueError(f"path {ids[bad] if ids is not None else bad}: points contain NaN or infinity")
 
 
-def _polylines(points: Sequence[torch.Tensor], sizes: list[list[int]]):
+def _polylines(points: Sequence[torch.Tensor], sizes: list[list[int]], ids: Sequence | None):
     """Sample all paths; return vertices (E, 2), next-vertex index (E,), path of each (E,).
+    Raises ``ValueError`` naming the first path with a NaN or infinite point.
 
     A path is one or more closed contours; contour c owns a run of consecutive segments,
     and its last segment (and last polyline vertex) wraps to its own first point.
     """
     device = points[0].device
     control = torch.cat(list(points))  # (sum 3S, 2); global point index = 3 x global segment index
+    # One test for all paths (a test per path costs more than the check is worth each step).
+    if not bool(torch.isfinite(control.detach()).all()):
+        bad = next(k for k, p in enumerate(points) if not torch.isfinite(p).all())
+        raise ValueError(f"path {ids[bad] if ids is not None else bad}: points contain NaN or infinity")
     per_contour = torch.tensor([n for path in sizes for n in path], device=device)
     path_of_contour = torch.repeat_interleave(torch.arange(len(points), device=device),
                                               torch.tensor([len(path) for path in sizes], device=device))
@@ -126,7 +128,7 @@ def _enumerate(counts: torch.Tensor):
     total = int(counts.sum())
     owner = torch.repeat_interleave(torch.arange(counts.shape[0], device=counts.device), counts)
     start = torch.cumsum(counts, 0) - counts
-    rank = torch.arange(total, device=counts.device) - start[owner]
+    rank = torch.arange(total, device=counts.device) - start.index_select(0, owner)
     return owner, rank
 
 
@@ -154,7 +156,7 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
     sizes = _contour_sizes(points, contours)
     _check(points, sizes, ids)
     device = points[0].device
-    vertices, following, path_of_vertex = _polylines(points, sizes)
+    vertices, following, path_of_vertex = _polylines(points, sizes, ids)
     num_paths = len(points)
 
     with torch.no_grad():
@@ -200,7 +202,7 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
         stride_e = pstride.index_select(0, edge)
         winding = torch.zeros(total + 1, dtype=torch.int32, device=device)
         winding.index_add_(0, slot + row * stride_e + column, direction)
-        winding = torch.cumsum(winding[:total], 0)
+        winding = torch.cumsum(winding[:total], 0, dtype=torch.int32)
         inside = winding != 0 if fill_rule == "nonzero" else (winding % 2) != 0
 
         # Pixels within 1 px of each edge (by the edge's box), inside the path's box.
@@ -211,27 +213,37 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
         nx = (col_hi - col_lo + 1).clamp_min(0)
         ny = (row_hi - row_lo + 1).clamp_min(0)
         edge, rank = _enumerate(nx * ny)
-        first_col, first_row, span, slot, stride_e = torch.stack(
-            [col_lo, row_lo, nx, poffset - py0 * pstride - px0, pstride], 1).index_select(0, edge).unbind(1)
+        # A candidate is the pixel (col_lo + column, row_lo + down) of its edge's box; what
+        # depends on the edge alone is worked out per edge and gathered once.
+        base = poffset - py0 * pstride - px0 + row_lo * pstride + col_lo  # flat index of (col_lo, row_lo)
+        span, base, skip = torch.stack([nx, base, pstride - nx], 1).index_select(0, edge).unbind(1)
         down = torch.div(rank, span, rounding_mode="floor")
-        pcol = first_col + rank - down * span
-        prow = first_row + down
-        xa, ya, xb, yb = geometry.index_select(0, edge).unbind(1)
-        distance = _segment_distance(pcol.to(v.dtype) + 0.5, prow.to(v.dtype) + 0.5, xa, ya, xb, yb)
-        near = distance < 1.0
-        distance = distance.masked_fill_(~near, float("inf"))
-        flat = slot + prow * stride_e + pcol
-        nearest = torch.full((total,), float("inf"), dtype=v.dtype, device=device).scatter_reduce(0, flat, distance, "amin")
-        winner = (distance == nearest.index_select(0, flat)) & near
-        # Ties (two edges at the same distance): the pixel keeps the first candidate.
+        column = rank - down * span
+        flat = base + rank + down * skip
+        run_x, run_y = bx - ax, by - ay
+        to_x, to_y, ex, ey, inverse = torch.stack(
+            [col_lo + 0.5 - ax, row_lo + 0.5 - ay, run_x, run_y, 1.0 / (run_x * run_x + run_y * run_y).clamp_min(1e-12)],
+            1).index_select(0, edge).unbind(1)
+        # Squared distance of each candidate to its edge, in as few passes over the
+        # candidates as the arithmetic allows (they are the bulk of the work).
+        dx = column.to(v.dtype).add_(to_x)
+        dy = down.to(v.dtype).add_(to_y)
+        t = torch.addcmul(dx * ex, dy, ey).mul_(inverse).clamp_(0.0, 1.0)
+        dx.addcmul_(t, ex, value=-1.0)
+        dy.addcmul_(t, ey, value=-1.0)
+        squared = torch.addcmul(dx * dx, dy, dy)
+        # Each pixel's nearest candidate within 1 px, ties to the first, in one reduction:
+        # the key orders by squared distance (the bits of a non-negative float32 order as
+        # integers do), then by candidate.
         count = edge.shape[0]
-        candidate = torch.where(winner, torch.arange(count, device=device), count)
-        chosen = torch.full((total,), count, dtype=candidate.dtype, device=device).scatter_reduce(0, flat, candidate, "amin")
-        band = (chosen < count).nonzero().squeeze(1)
-        pick = chosen.index_select(0, band)
+        key = (squared.float().view(torch.int32).long() << 32) | torch.arange(count, device=device)
+        key.masked_fill_(squared >= 1.0, _NO_KEY)
+        best = torch.full((total,), _NO_KEY, dtype=torch.long, device=device).scatter_reduce_(0, flat, key, "amin")
+        band = (best != _NO_KEY).nonzero().squeeze(1)
+        pick = best.index_select(0, band) & 0xFFFFFFFF
         band_edge = edge.index_select(0, pick)
-        band_x = pcol.index_select(0, pick).to(v.dtype) + 0.5
-        band_y = prow.index_select(0, pick).to(v.dtype) + 0.5
+        band_x = (col_lo.index_select(0, band_edge) + column.index_select(0, pick)).to(v.dtype) + 0.5
+        band_y = (row_lo.index_select(0, band_edge) + down.index_select(0, pick)).to(v.dtype) + 0.5
         sign = torch.where(inside.index_select(0, band), 1.0, -1.0).to(v.dtype)
 
     # With autograd: distance of band pixels to their nearest edge.
@@ -240,7 +252,8 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
     d = _segment_distance(band_x, band_y, a[:, 0], a[:, 1], b[:, 0], b[:, 1], eps=1e-12)
     s = ((sign * d + 1.0) * 0.5).clamp(0.0, 1.0)
     smooth = s * s * (3.0 - 2.0 * s)
-    values = inside.to(v.dtype).index_put((band,), smooth)
+    # In place on a fresh tensor: autograd records it, and the buffer is not copied again.
+    values = inside.to(v.dtype).index_put_((band,), smooth)
 
     boxes = list(zip(x0.tolist(), y0.tolist(), x1.tolist(), y1.tolist()))
     boxes = [box if box[2] > box[0] and box[3] > box[1] else (0, 0, 0, 0) for box in boxes]
