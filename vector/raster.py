@@ -322,9 +322,10 @@ class _Over(torch.autograd.Function):
     """Composite coverage blocks back to front over a background, 'over' rule.
 
     The walk over the paths is bound by the cost of launching many small operations, not
-    by arithmetic, so it launches as few as it can: the forward pass keeps each path's
-    opacity block and colour change for the way back, and the per-path sums are stacked
-    once at the end instead of written one by one.
+    by arithmetic: the per-path sums of the way back are stacked once at the end instead
+    of written one by one. The forward pass keeps only what each path covered (its
+    opacity is recomputed on the way back: Stage I holds many composites of large boxes,
+    and keeping it cost 40 MB of peak memory at 512 px).
     """
 
     @staticmethod
@@ -337,30 +338,32 @@ class _Over(torch.autograd.Function):
             h, w = y1 - y0, x1 - x0
             a = values[offsets[k]: offsets[k] + h * (w + 1)].view(h, w + 1)[:, :w, None] * alphas[k]
             crop = image[y0:y1, x0:x1]
-            blocks.append((k, a, colours[k] - crop))  # c_k - I_(k-1)
+            blocks.append((k, crop.clone()))  # I_(k-1); the opacity is recomputed, not kept
             crop.lerp_(colours[k], a)  # crop (1 - a) + a c in one kernel
-        ctx.save_for_backward(values, alphas)
-        ctx.blocks, ctx.boxes, ctx.offsets, ctx.colours = blocks, boxes, offsets, colours.shape
+        ctx.save_for_backward(values, alphas, colours)
+        ctx.blocks, ctx.boxes, ctx.offsets = blocks, boxes, offsets
         return image
 
     @staticmethod
     def backward(ctx, grad_image):
-        values, alphas = ctx.saved_tensors
+        values, alphas, colours = ctx.saved_tensors
         grad = grad_image.clone()
         grad_values = torch.zeros_like(values)
         drawn, per_alpha, per_colour = [], [], []
-        for k, a, change in reversed(ctx.blocks):
+        for k, below in reversed(ctx.blocks):
             x0, y0, x1, y1 = ctx.boxes[k]
             h, w = y1 - y0, x1 - x0
             start = ctx.offsets[k]
             g = grad[y0:y1, x0:x1]
-            grad_a = (g * change).sum(-1)  # dI/d(alpha_k) = T_k (c_k - I_(k-1))
+            cov = values[start: start + h * (w + 1)].view(h, w + 1)[:, :w]
+            a = cov[..., None] * alphas[k]
+            grad_a = (g * (colours[k] - below)).sum(-1)  # dI/d(alpha_k) = T_k (c_k - I_(k-1))
             torch.mul(grad_a, alphas[k], out=grad_values[start: start + h * (w + 1)].view(h, w + 1)[:, :w])
             drawn.append(k)
-            per_alpha.append((grad_a * values[start: start + h * (w + 1)].view(h, w + 1)[:, :w]).sum())
+            per_alpha.append((grad_a * cov).sum())
             per_colour.append((g * a).sum((0, 1)))  # dI/dc_k = T_k a_k
             g.addcmul_(g, a, value=-1.0)  # g (1 - a)
-        grad_colours = values.new_zeros(ctx.colours)
+        grad_colours = torch.zeros_like(colours)
         grad_alphas = torch.zeros_like(alphas)
         if drawn:
             index = torch.tensor(drawn, device=values.device)
