@@ -105,7 +105,8 @@ class StructureOptimizer(Stage):
                 part = cov.only(keep[layer])
                 loss = loss + ((composite(part, opaque_random, black) - mask_images[layer]) ** 2).mean()
                 if overlap_weight > 0:
-                    shade = composite(part, shadow, white)[..., 0]
+                    # One channel: the shadows are grey, and three would triple the cost.
+                    shade = composite(part, shadow, white[:1])[..., 0]
                     loss = loss + overlap_weight * torch.relu(self.overlap_theta - shade).sum()
             if self.composite_weight > 0:
                 loss = loss + self.composite_weight * ((composite(cov, fills, white) - target) ** 2).mean()

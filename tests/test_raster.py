@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from shapes import disc, square, star
-from vector.raster import render, render_layers, render_scene, scene_coverage
+from vector.raster import composite, coverage, render, render_layers, render_scene, scene_coverage
 from vector.geometry import polygon_to_points
 from vector.scene import Scene
 
@@ -176,3 +176,20 @@ def test_fitting_reduces_error():
         optimizer.step()
         losses.append(loss.item())
     assert losses[-1] < 0.2 * losses[0]
+
+
+def test_one_channel_composite_is_the_first_channel_of_the_rgb_one():
+    points = [star(10, 11, 7, 4, seed=1).requires_grad_(), star(14, 12, 6, 5, seed=2).requires_grad_()]
+    fills = torch.tensor([[0.9, 0.2, 0.1, 0.8], [0.1, 0.5, 0.9, 0.6]], requires_grad=True)
+    weights = torch.rand(24, 24, generator=torch.Generator().manual_seed(0))
+    results = []
+    for background in (torch.tensor([0.3, 0.4, 0.5]), torch.tensor([0.3])):
+        cov = coverage(points, 24, 24)
+        image = composite(cov, fills, background)
+        assert image.shape == (24, 24, background.shape[0])
+        grads = torch.autograd.grad((image[..., 0] * weights).sum(), points + [fills])
+        results.append((image[..., 0].detach(), grads))
+    assert torch.equal(results[0][0], results[1][0])
+    for rgb, grey in zip(results[0][1], results[1][1]):
+        assert torch.allclose(rgb, grey, atol=1e-6)
+    assert results[1][1][2][:, 1:3].abs().max() == 0  # green and blue paint nothing

@@ -375,22 +375,26 @@ class _Over(torch.autograd.Function):
 
 def _colours_and_base(fills: torch.Tensor, background, box: tuple[int, int, int, int]):
     """The colours that ``fills`` (clamped to [0, 1]) paint with and the canvas they are
-    painted over inside ``box``: RGB over ``background`` (a colour (3,) or an image
-    (H, W, 3)), or premultiplied RGBA over transparency with ``background=None``."""
+    painted over inside ``box``: the first C channels of RGB over ``background`` (a colour
+    (C,) or an image (H, W, C)), or premultiplied RGBA over transparency with
+    ``background=None``."""
     x0, y0, x1, y1 = box
     if background is None:
         return torch.cat([fills[:, :3], torch.ones_like(fills[:, :1])], dim=1), fills.new_zeros(y1 - y0, x1 - x0, 4)
     background = torch.as_tensor(background, dtype=fills.dtype, device=fills.device)
-    base = background.expand(y1 - y0, x1 - x0, 3) if background.ndim == 1 else background[y0:y1, x0:x1]
-    return fills[:, :3], base
+    channels = background.shape[-1]
+    base = background.expand(y1 - y0, x1 - x0, channels) if background.ndim == 1 else background[y0:y1, x0:x1]
+    return fills[:, :channels], base
 
 
 def composite(cov: Coverage, fills: torch.Tensor, background: torch.Tensor | None) -> torch.Tensor:
     """Composite paths (fills (P, 4) RGBA, clamped to [0, 1]) over ``background``.
 
     ``background`` is an RGB colour (3,) or image (H, W, 3) in [0, 1]: the result is RGB
-    (H, W, 3). With ``background=None`` the canvas starts transparent and the result is
-    premultiplied RGBA (H, W, 4).
+    (H, W, 3). A background of fewer channels C, (C,) or (H, W, C), composites only the
+    first C (C = 1: a grey level, e.g. the light a stack of dark glazes lets through).
+    With ``background=None`` the canvas starts transparent and the result is premultiplied
+    RGBA (H, W, 4).
     """
     fills = fills.clamp(0.0, 1.0)
     colours, base = _colours_and_base(fills, background, (0, 0, cov.width, cov.height))
