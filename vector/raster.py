@@ -132,12 +132,38 @@ def _enumerate(counts: torch.Tensor):
     return owner, rank
 
 
-def _segment_distance(px, py, ax, ay, bx, by, eps: float = 0.0):
-    ex, ey = bx - ax, by - ay
-    length2 = (ex * ex + ey * ey).clamp_min(1e-12)
-    t = (((px - ax) * ex + (py - ay) * ey) / length2).clamp(0.0, 1.0)
-    dx, dy = px - ax - t * ex, py - ay - t * ey
-    return torch.sqrt(dx * dx + dy * dy + eps)
+class _Band(torch.autograd.Function):
+    """Coverage of band pixels, smoothstep((sign d + 1) / 2), d the pixel centre's distance
+    to its edge from vertex ``first`` to vertex ``second`` (indices into ``vertices`` (E, 2)).
+
+    The gradient is written out: with t the clamped foot of the pixel on the edge and n the
+    unit vector from there to the pixel, dd/d(first) = -(1 - t) n and dd/d(second) = -t n.
+    A dozen operations over the band instead of the graph autograd would record.
+    """
+
+    @staticmethod
+    def forward(ctx, vertices, first, second, px, py, sign):
+        a, b = vertices.index_select(0, first), vertices.index_select(0, second)
+        ex, ey = (b - a).unbind(1)
+        wx, wy = px - a[:, 0], py - a[:, 1]
+        t = torch.addcmul(wx * ex, wy, ey).div_(torch.addcmul(ex * ex, ey, ey).clamp_min_(1e-12)).clamp_(0.0, 1.0)
+        qx, qy = wx.addcmul_(t, ex, value=-1.0), wy.addcmul_(t, ey, value=-1.0)
+        d = torch.addcmul(qx * qx, qy, qy).add_(1e-12).sqrt_()
+        s = (sign * d).add_(1.0).mul_(0.5).clamp_(0.0, 1.0)
+        ctx.save_for_backward(first, second, t, qx.div_(d), qy.div_(d), s, sign)
+        ctx.vertices = vertices.shape
+        return s * s * (3.0 - 2.0 * s)
+
+    @staticmethod
+    def backward(ctx, grad):
+        first, second, t, nx, ny, s, sign = ctx.saved_tensors
+        # d smooth / d d = 6 s (1 - s) sign / 2, which is 0 where s is clamped.
+        g = grad * s * (1.0 - s) * sign * -3.0
+        n = torch.stack([nx, ny], 1) * g[:, None]
+        out = n.new_zeros(ctx.vertices)
+        out.index_add_(0, first, n * (1.0 - t)[:, None])
+        out.index_add_(0, second, n * t[:, None])
+        return out, None, None, None, None, None
 
 
 def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule: str = "nonzero",
@@ -246,12 +272,8 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
         band_y = (row_lo.index_select(0, band_edge) + down.index_select(0, pick)).to(v.dtype) + 0.5
         sign = torch.where(inside.index_select(0, band), 1.0, -1.0).to(v.dtype)
 
-    # With autograd: distance of band pixels to their nearest edge.
-    a = vertices.index_select(0, band_edge)
-    b = vertices.index_select(0, following.index_select(0, band_edge))
-    d = _segment_distance(band_x, band_y, a[:, 0], a[:, 1], b[:, 0], b[:, 1], eps=1e-12)
-    s = ((sign * d + 1.0) * 0.5).clamp(0.0, 1.0)
-    smooth = s * s * (3.0 - 2.0 * s)
+    # With gradients: the band pixels' coverage from their distance to their nearest edge.
+    smooth = _Band.apply(vertices, band_edge, following.index_select(0, band_edge), band_x, band_y, sign)
     # In place on a fresh tensor: autograd records it, and the buffer is not copied again.
     values = inside.to(v.dtype).index_put_((band,), smooth)
 
