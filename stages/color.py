@@ -144,6 +144,8 @@ class MseColour(ColourFit):
         import torch
 
         from vector.optim import Adam
+        from torch.nn.functional import mse_loss
+
         from vector.raster import composite, scene_coverage
 
         target = torch.as_tensor(image)
@@ -155,7 +157,7 @@ class MseColour(ColourFit):
         white = torch.ones(3)
         for _ in tqdm(range(self.iterations), desc="colour", leave=False, disable=None):
             optimizer.zero_grad()
-            loss = ((composite(cov, torch.cat([rgb, alpha], 1), white) - target) ** 2).mean()
+            loss = mse_loss(composite(cov, torch.cat([rgb, alpha], 1), white), target)
             loss.backward()
             optimizer.step()
             with torch.no_grad():

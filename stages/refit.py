@@ -37,6 +37,8 @@ class StructureRefit(Stage):
 
         from stages.images import length_scale
         from vector.optim import Adam
+        from torch.nn.functional import mse_loss
+
         from vector.raster import composite, coverage
         from vector.scene import Scene
 
@@ -55,7 +57,7 @@ class StructureRefit(Stage):
                 optimizer.zero_grad()
                 cov = coverage(points, paths.width, paths.height, ids=[p.id for p in paths.paths],
                                contours=[p.contours for p in paths.paths])
-                loss = ((composite(cov, fills, background) - target) ** 2).mean()
+                loss = mse_loss(composite(cov, fills, background), target)
                 loss.backward()
                 optimizer.step()
             for path, moved in zip(paths.paths, points):

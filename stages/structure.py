@@ -64,6 +64,8 @@ class StructureOptimizer(Stage):
         import torch
 
         from vector.optim import Adam
+        from torch.nn.functional import mse_loss
+
         from vector.raster import composite, coverage
         from vector.scene import Scene
 
@@ -103,13 +105,13 @@ class StructureOptimizer(Stage):
             loss = torch.zeros((), device=device)
             for layer in layer_ids:
                 part = cov.only(keep[layer])
-                loss = loss + ((composite(part, opaque_random, black) - mask_images[layer]) ** 2).mean()
+                loss = loss + mse_loss(composite(part, opaque_random, black), mask_images[layer])
                 if overlap_weight > 0:
                     # One channel: the shadows are grey, and three would triple the cost.
                     shade = composite(part, shadow, white[:1])[..., 0]
                     loss = loss + overlap_weight * torch.relu(self.overlap_theta - shade).sum()
             if self.composite_weight > 0:
-                loss = loss + self.composite_weight * ((composite(cov, fills, white) - target) ** 2).mean()
+                loss = loss + self.composite_weight * mse_loss(composite(cov, fills, white), target)
             loss.backward()
             optimizer.step()
             with torch.no_grad():

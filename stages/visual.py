@@ -263,6 +263,8 @@ class VisualRefinement(Stage):
 
         from vector.geometry import crossing_penalty
         from vector.optim import Adam
+        from torch.nn.functional import mse_loss
+
         from vector.raster import FrozenPart, composite
 
         movable = [k for k, p in enumerate(scene.paths) if not p.frozen]
@@ -284,11 +286,11 @@ class VisualRefinement(Stage):
             optimizer.zero_grad()
             all_fills = fixed_fills.index_put((index,), fills)
             cov = frozen.coverage([points[k] for k in movable])
-            error = (composite(cov, all_fills, frozen.backdrop) - target) ** 2
+            image = composite(cov, all_fills, frozen.backdrop)
             if self.udf_distance is None:
-                loss = error.mean()
+                loss = mse_loss(image, target)  # one kernel each way, not four
             else:
-                error = error.mean(-1)
+                error = ((image - target) ** 2).mean(-1)
                 with torch.no_grad():
                     union = torch.zeros_like(error, dtype=torch.bool)
                     for k in fresh:
