@@ -345,9 +345,9 @@ class _Over(torch.autograd.Function):
 
     The walk over the paths is bound by the cost of launching many small operations, not
     by arithmetic: the per-path sums of the way back are stacked once at the end instead
-    of written one by one. The forward pass keeps only what each path covered (its
-    opacity is recomputed on the way back: Stage I holds many composites of large boxes,
-    and keeping it cost 40 MB of peak memory at 512 px).
+    of written one by one. The forward pass keeps only the image under each path; its
+    opacity is recomputed on the way back (Stage I holds many composites of large boxes,
+    and keeping both cost 40 MB of peak memory at 512 px).
     """
 
     @staticmethod
