@@ -7,7 +7,8 @@ import pytest
 import torch
 
 from shapes import disc, square, star
-from vector.raster import composite, coverage, render, render_layers, render_scene, scene_coverage
+from vector import raster
+from vector.raster import composite, coverage, depth_levels, render, render_layers, render_scene, scene_coverage
 from vector.geometry import polygon_to_points
 from vector.scene import Scene
 
@@ -33,7 +34,14 @@ def test_disc_area_is_analytic(size):
     assert area == pytest.approx(math.pi * r * r, rel=0.01)
 
 
-def test_gradients_match_central_differences():
+@pytest.fixture(params=["paths", "levels"])
+def walk(request, monkeypatch):
+    """Composite path by path, or by depth levels (the two walks must agree)."""
+    monkeypatch.setattr(raster, "LEVEL_AREA", 0 if request.param == "paths" else 10 ** 9)
+    return request.param
+
+
+def test_gradients_match_central_differences(walk):
     size = 24
     points = [star(10, 11, 7, 4, seed=1, dtype=torch.float64).requires_grad_(),
               star(14, 12, 6, 5, seed=2, dtype=torch.float64).requires_grad_()]
@@ -193,3 +201,32 @@ def test_one_channel_composite_is_the_first_channel_of_the_rgb_one():
     for rgb, grey in zip(results[0][1], results[1][1]):
         assert torch.allclose(rgb, grey, atol=1e-6)
     assert results[1][1][2][:, 1:3].abs().max() == 0  # green and blue paint nothing
+
+
+def test_depth_levels_keep_the_order_of_overlapping_boxes_only():
+    # 0 and 1 apart; 2 over both; 3 apart from all; 4 over 2.
+    boxes = [(0, 0, 4, 4), (10, 0, 14, 4), (2, 2, 12, 6), (20, 20, 22, 22), (5, 5, 6, 6)]
+    assert depth_levels(boxes) == [0, 0, 1, 0, 2]
+    assert depth_levels([]) == []
+
+
+@pytest.mark.parametrize("background", [torch.tensor([0.3, 0.4, 0.5]), None])
+def test_both_walks_composite_alike(monkeypatch, background):
+    points = [star(8 + 5 * (k % 4), 8 + 4 * (k // 4), 3 + k % 3, 4, seed=k) for k in range(12)]
+    points.append(square(40, 40, 5))  # off the canvas
+    fills = torch.rand(13, 4, generator=torch.Generator().manual_seed(3))
+    weights = torch.rand(24, 24, 4, generator=torch.Generator().manual_seed(4))
+    results = []
+    for area in (0, 10 ** 9):
+        monkeypatch.setattr(raster, "LEVEL_AREA", area)
+        values = coverage(points, 24, 24).values.detach().requires_grad_()
+        cov = coverage(points, 24, 24)
+        cov.values = values
+        colours = fills.clone().requires_grad_()
+        image = composite(cov, colours, background)
+        grads = torch.autograd.grad((image * weights[..., :image.shape[-1]]).sum(), [values, colours])
+        results.append((image.detach(), grads))
+    assert torch.equal(results[0][0], results[1][0])
+    for by_path, by_level in zip(results[0][1], results[1][1]):
+        assert by_path.abs().max() > 0
+        assert torch.allclose(by_path, by_level, atol=1e-6)

@@ -29,6 +29,11 @@ import torch
 SAMPLES = 8  # polyline points per cubic segment
 FILL_RULES = ("nonzero", "evenodd")
 _NO_KEY = torch.iinfo(torch.long).max  # no candidate within 1 px
+# Mean box area (px) up to which compositing walks depth levels rather than paths: below
+# it the walk is bound by launches per path, above it by the gathers per pixel (measured:
+# 110 small paths 5.8 -> 1.7 ms forward and back; 112 photo paths of 1400 px each 9.6 ms
+# path by path, 14.6 ms by level).
+LEVEL_AREA = 256
 
 
 @dataclass
@@ -395,6 +400,91 @@ class _Over(torch.autograd.Function):
         return grad_values, grad_colours, grad_alphas, grad, None, None
 
 
+def depth_levels(boxes: Sequence[tuple[int, int, int, int]]) -> list[int]:
+    """For boxes (x0, y0, x1, y1) in drawing order, the level of each: 0, or one more than
+    the highest level of the earlier boxes it overlaps. Boxes of one level never overlap,
+    so their paths composite in any order, all at once; every overlapping pair keeps its
+    order."""
+    import numpy as np
+
+    if not boxes:
+        return []
+    b = np.asarray(boxes)
+    overlap = ((b[:, None, 0] < b[None, :, 2]) & (b[None, :, 0] < b[:, None, 2])
+               & (b[:, None, 1] < b[None, :, 3]) & (b[None, :, 1] < b[:, None, 3]))
+    overlap = np.triu(overlap, 1)  # [k, j]: k before j
+    level = np.zeros(len(b), np.int64)
+    while True:  # longest chains of overlaps: one pass per level at most
+        deeper = np.where(overlap, level[:, None] + 1, 0).max(0)
+        if np.array_equal(deeper, level):
+            return level.tolist()
+        level = deeper
+
+
+class _OverByLevel(torch.autograd.Function):
+    """What ``_Over`` computes, walking depth levels (``depth_levels``) instead of paths:
+    the paths of a level cover disjoint boxes, so each level is one gather, one lerp and
+    one scatter over all its pixels. For many small paths that is a few launches where
+    the path-by-path walk makes a dozen per path."""
+
+    @staticmethod
+    def forward(ctx, values, colours, alphas, background, boxes, offsets):
+        height, width, channels = background.shape
+        device = values.device
+        drawn = [k for k, (x0, y0, x1, y1) in enumerate(boxes) if x1 > x0 and y1 > y0]
+        level = depth_levels([boxes[k] for k in drawn])
+        order = sorted(range(len(drawn)), key=lambda i: (level[i], i))
+        paths = [drawn[i] for i in order]
+        # Each pixel of each drawn path's box, grouped by level: its place in the coverage
+        # buffer (which skips each row's scratch value) and on the canvas.
+        x0, y0, x1, y1 = torch.tensor([boxes[k] for k in paths], device=device).unbind(1)
+        w = x1 - x0
+        per_path = torch.stack([w, torch.tensor([offsets[k] for k in paths], device=device), x0, y0], 1)
+        path, rank = _enumerate((y1 - y0) * w)
+        pw, poffset, px0, py0 = per_path.index_select(0, path).unbind(1)
+        row = torch.div(rank, pw, rounding_mode="floor")
+        column = rank - row * pw
+        entry = poffset + row * (pw + 1) + column
+        pixel = (py0 + row) * width + px0 + column
+        owner = torch.tensor(paths, device=device).index_select(0, path)
+        alpha = alphas.index_select(0, owner)
+        opacity = values.index_select(0, entry) * alpha
+        colour = colours.index_select(0, owner)
+        counts = [0] * (max(level) + 1)
+        for i, k in zip(order, paths):
+            counts[level[i]] += (boxes[k][3] - boxes[k][1]) * (boxes[k][2] - boxes[k][0])
+        image = background.reshape(-1, channels).clone()
+        below = image.new_empty(pixel.shape[0], channels)
+        start = 0
+        for count in counts:
+            span = slice(start, start + count)
+            torch.index_select(image, 0, pixel[span], out=below[span])
+            image.index_copy_(0, pixel[span], below[span].lerp(colour[span], opacity[span, None]))
+            start += count
+        ctx.save_for_backward(values, entry, pixel, owner, alpha, opacity, colour, below)
+        ctx.counts, ctx.paths, ctx.shape = counts, len(boxes), (height, width, channels)
+        return image.view(height, width, channels)
+
+    @staticmethod
+    def backward(ctx, grad_image):
+        values, entry, pixel, owner, alpha, opacity, colour, below = ctx.saved_tensors
+        height, width, channels = ctx.shape
+        grad = grad_image.reshape(-1, channels).clone()
+        reached = torch.empty_like(below)  # the gradient that reaches each pixel's path
+        end = pixel.shape[0]
+        for count in reversed(ctx.counts):
+            span = slice(end - count, end)
+            g = torch.index_select(grad, 0, pixel[span], out=reached[span])
+            grad.index_copy_(0, pixel[span], torch.addcmul(g, g, opacity[span, None], value=-1.0))  # g (1 - a)
+            end -= count
+        # dI/d(alpha_k) = T_k (c_k - I_(k-1)); dI/dc_k = T_k a_k.
+        grad_opacity = (reached * (colour - below)).sum(-1)
+        grad_values = torch.zeros_like(values).index_copy_(0, entry, grad_opacity * alpha)
+        grad_alphas = values.new_zeros(ctx.paths).index_add_(0, owner, grad_opacity * values.index_select(0, entry))
+        grad_colours = values.new_zeros(ctx.paths, channels).index_add_(0, owner, reached * opacity[:, None])
+        return grad_values, grad_colours, grad_alphas, grad.view(height, width, channels), None, None
+
+
 def _colours_and_base(fills: torch.Tensor, background, box: tuple[int, int, int, int]):
     """The colours that ``fills`` (clamped to [0, 1]) paint with and the canvas they are
     painted over inside ``box``: the first C channels of RGB over ``background`` (a colour
@@ -422,7 +512,9 @@ def composite(cov: Coverage, fills: torch.Tensor, background: torch.Tensor | Non
     colours, base = _colours_and_base(fills, background, (0, 0, cov.width, cov.height))
     if not cov.boxes:
         return base.clone()
-    return _Over.apply(cov.values, colours, fills[:, 3], base.contiguous(), cov.boxes, cov.offsets)
+    areas = [(x1 - x0) * (y1 - y0) for x0, y0, x1, y1 in cov.boxes if x1 > x0 and y1 > y0]
+    over = _OverByLevel if areas and sum(areas) <= LEVEL_AREA * len(areas) else _Over
+    return over.apply(cov.values, colours, fills[:, 3], base.contiguous(), cov.boxes, cov.offsets)
 
 
 def composite_box(cov: Coverage, fills: torch.Tensor, background, box: tuple[int, int, int, int]) -> torch.Tensor:
