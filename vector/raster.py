@@ -14,10 +14,12 @@ How it stays fast on a CPU:
   buffer) and one cumulative sum: every row's crossings sum to zero for a closed path, so
   a single cumsum over the whole flat buffer gives every box's winding at once;
 - the nearest edge is searched without autograd, only over the pixels within 1 px of each
-  edge's box, and the distance is then recomputed with autograd for band pixels only (the
-  gradient of a min is that of its argmin);
+  edge's box (one reduction of a packed distance-and-candidate key), and the distance is
+  then recomputed for band pixels only, by an autograd function with its gradient written
+  out (the gradient of a min is that of its argmin);
 - compositing is an autograd function of its own that walks the paths' boxes and uses the
-  closed form dI/d(alpha_k) = T_k (c_k - I_(k-1)) on the way back.
+  closed form dI/d(alpha_k) = T_k (c_k - I_(k-1)) on the way back; small paths are walked
+  by depth level, all the paths of a level (disjoint boxes) at once.
 """
 from __future__ import annotations
 
