@@ -261,31 +261,37 @@ class VisualRefinement(Stage):
         """
         import torch
 
-        from vector.geometry import crossing_penalty
-        from vector.optim import Adam
         from torch.nn.functional import mse_loss
 
+        from vector.geometry import crossing_penalty
+        from vector.optim import Adam
         from vector.raster import FrozenPart, composite
 
         movable = [k for k, p in enumerate(scene.paths) if not p.frozen]
         if not movable or steps == 0:
             return []
-        points = [p.points if p.frozen else p.points.clone().requires_grad_() for p in scene.paths]
         fixed_fills = torch.stack([p.fill for p in scene.paths])
         # The frozen paths do not move in here: drawn or covered once, not once a step.
-        frozen = FrozenPart(points, fixed_fills, [not p.frozen for p in scene.paths], scene.width, scene.height,
-                            self._bg, [p.contours for p in scene.paths], [p.id for p in scene.paths])
+        frozen = FrozenPart([p.points for p in scene.paths], fixed_fills, [not p.frozen for p in scene.paths],
+                            scene.width, scene.height, self._bg, [p.contours for p in scene.paths],
+                            [p.id for p in scene.paths])
         index = torch.tensor(movable)
         fills = fixed_fills[index].clone().requires_grad_()
-        optimizer = Adam([{"params": [points[k] for k in movable], "lr": self.lr_points},
+        # The moving points are one tensor, seen per path through views: Adam's step is then a
+        # few kernels, not a few per path (the same updates, element by element).
+        sizes = [scene.paths[k].points.shape[0] for k in movable]
+        flat = torch.cat([scene.paths[k].points for k in movable]).clone().requires_grad_()
+        optimizer = Adam([{"params": [flat], "lr": self.lr_points},
                            {"params": [fills], "lr": self.lr_colours}], betas=self.betas, eps=self.eps)
+        slot = {k: j for j, k in enumerate(movable)}
         fresh = [k for k, p in enumerate(scene.paths) if p.id in new and not p.frozen]
         outside = self.outside_of_segments(scene, movable) if self.contain_weight else {}
         losses = []
         for _ in tqdm(range(steps), desc=label, leave=False, disable=None):
             optimizer.zero_grad()
             all_fills = fixed_fills.index_put((index,), fills)
-            cov = frozen.coverage([points[k] for k in movable])
+            moved = flat.split(sizes)
+            cov = frozen.coverage(moved)
             image = composite(cov, all_fills, frozen.backdrop)
             if self.udf_distance is None:
                 loss = mse_loss(image, target)  # one kernel each way, not four
@@ -304,7 +310,7 @@ class VisualRefinement(Stage):
                     [self.share_outside(cov, k, mask) for k, mask in outside.items()]).mean()
             if self.xing_weight and fresh:
                 loss = loss + self.xing_weight * torch.stack(
-                    [crossing_penalty(points[k], scene.paths[k].contours) for k in fresh]).mean()
+                    [crossing_penalty(moved[slot[k]], scene.paths[k].contours) for k in fresh]).mean()
             loss.backward()
             optimizer.step()
             with torch.no_grad():
@@ -315,8 +321,8 @@ class VisualRefinement(Stage):
         if self.udf_distance is not None:
             self._kept_weight = weight
         with torch.no_grad():
-            for j, k in enumerate(movable):
-                scene.paths[k].points = points[k].detach()
+            for j, (k, moved) in enumerate(zip(movable, flat.detach().split(sizes))):
+                scene.paths[k].points = moved.clone()
                 scene.paths[k].fill = fills[j].detach().clone()
         return losses
 
