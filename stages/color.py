@@ -143,9 +143,9 @@ class MseColour(ColourFit):
     def fit(self, scene, image, quantised, labels, palette):
         import torch
 
-        from vector.optim import Adam
         from torch.nn.functional import mse_loss
 
+        from vector.optim import Adam
         from vector.raster import composite, scene_coverage
 
         target = torch.as_tensor(image)

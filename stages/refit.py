@@ -34,11 +34,10 @@ class StructureRefit(Stage):
 
     def run(self, scene: dict, image: dict) -> dict:
         import torch
+        from torch.nn.functional import mse_loss
 
         from stages.images import length_scale
         from vector.optim import Adam
-        from torch.nn.functional import mse_loss
-
         from vector.raster import composite, coverage
         from vector.scene import Scene
 

@@ -63,9 +63,9 @@ class StructureOptimizer(Stage):
     def run(self, scene: dict, layers: dict, image: dict) -> dict:
         import torch
 
-        from vector.optim import Adam
         from torch.nn.functional import mse_loss
 
+        from vector.optim import Adam
         from vector.raster import composite, coverage
         from vector.scene import Scene
 
