@@ -106,6 +106,22 @@ def code_digest(module_name: str) -> str:
     return digest.hexdigest()
 
 
+@functools.lru_cache(maxsize=None)
+def _module_source(name: str) -> tuple[bytes, frozenset[str]] | None:
+    """The source bytes of module ``name`` and the modules it imports; None without a source.
+    Kept for the process: every stage reaches the same shared modules, and parsing them once
+    per stage cost more than half a second per run."""
+    path = _source_file(name)
+    if path is None:
+        return None
+    data = path.read_bytes()
+    try:
+        tree = ast.parse(data)
+    except SyntaxError:
+        return data, frozenset()
+    return data, frozenset(_imports(tree, name, path.name == "__init__.py"))
+
+
 def code_sources(module_name: str) -> dict[str, bytes]:
     """The source bytes of ``module_name`` and of every project module it reaches, by name."""
     packages = project_packages(module_name.split(".")[0])
@@ -115,16 +131,9 @@ def code_sources(module_name: str) -> dict[str, bytes]:
         name = queue.pop()
         if name in sources:
             continue
-        path = _source_file(name)
-        if path is None:
+        found = _module_source(name)
+        if found is None:
             continue
-        data = path.read_bytes()
-        sources[name] = data
-        try:
-            tree = ast.parse(data)
-        except SyntaxError:
-            continue
-        for imported in _imports(tree, name, path.name == "__init__.py"):
-            if imported.split(".")[0] in packages and imported not in sources:
-                queue.append(imported)
+        sources[name], imports = found
+        queue.extend(m for m in imports if m.split(".")[0] in packages and m not in sources)
     return sources

@@ -173,11 +173,13 @@ def _write_project(root: Path, helper: str = "SCALE = 1", other: str = "X = 1") 
 
 
 def test_the_code_digest_follows_the_modules_a_stage_imports(tmp_path, monkeypatch):
+    import pipeline.code
+
     monkeypatch.syspath_prepend(str(tmp_path))
 
     def digest():
-        code_digest.cache_clear()
-        project_packages.cache_clear()
+        for cached in (code_digest, project_packages, pipeline.code._module_source):
+            cached.cache_clear()
         for name in [m for m in sys.modules if m.split(".")[0] in ("alpha", "beta", "gamma")]:
             del sys.modules[name]
         return code_digest("alpha.stage")
