@@ -72,3 +72,22 @@ def test_curves_cover_the_mask_like_the_polygon_outline():
     # On a curved outline the fit needs far fewer segments than the polygon at the same tolerance.
     disc = disc_mask(r=25.0, cx=32, cy=32)
     assert 3 * trace_path(disc, 0.5, 1.0, "curves", 0.5).shape[0] < trace_path(disc, 0.5, 1.0, "polygon", 0.5).shape[0]
+
+
+@pytest.mark.parametrize("shift", [(0, 0), (14, 20), (30, 33)])
+def test_outlining_a_crop_joins_and_slits_as_on_the_whole_canvas(shift):
+    # Pieces, a hole and (shifted to the far corner) the canvas border: the box crop must
+    # give the canvas' own result, pixel for pixel, once pasted back.
+    from vector.geometry import _bridge_pieces, _slit_holes, outline_mask
+
+    mask = np.zeros((48, 48), np.uint8)
+    dy, dx = shift
+    mask[dy + 2: dy + 14, dx + 1: dx + 12] = 1
+    mask[dy + 5: dy + 9, dx + 4: dx + 8] = 0
+    mask[dy + 4: dy + 8, dx + 14: dx + 15] = 1
+    whole = _slit_holes(_bridge_pieces(mask, 3))
+    crop, (left, top) = outline_mask(mask, 3)
+    pasted = np.zeros_like(mask)
+    pasted[top: top + crop.shape[0], left: left + crop.shape[1]] = crop
+    np.testing.assert_array_equal(pasted, whole)
+    assert crop.shape[0] * crop.shape[1] < mask.size / 2

@@ -11,20 +11,23 @@ outline share their tangent, so a disc has no kink.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 
 
-def _closed_contour(mask: np.ndarray) -> np.ndarray:
-    """The longest closed boundary of a boolean (H, W) mask as (K, 2) x, y pixel points
-    (a pixel's centre at +0.5), points on the canvas border pushed one pixel beyond it so
-    that the border pixels are covered fully."""
+def _closed_contour(mask: np.ndarray, origin: tuple[int, int] = (0, 0), canvas: tuple[int, int] | None = None) -> np.ndarray:
+    """The longest closed boundary of a boolean mask as (K, 2) x, y pixel points (a pixel's
+    centre at +0.5), points on the canvas border pushed one pixel beyond it so that the
+    border pixels are covered fully. The mask may be a crop of the canvas: ``origin`` is
+    the canvas pixel (x, y) of its first pixel and ``canvas`` the canvas's (H, W)."""
     from skimage.measure import find_contours
 
-    height, width = mask.shape
+    height, width = canvas if canvas is not None else mask.shape
     contours = find_contours(np.pad(mask.astype(np.float32), 1), 0.5)
     contour = max(contours, key=len)[:-1]  # find_contours repeats the first point at the end
-    points = np.stack([contour[:, 1] - 0.5, contour[:, 0] - 0.5], axis=1)
+    points = np.stack([contour[:, 1] - 0.5 + origin[0], contour[:, 0] - 0.5 + origin[1]], axis=1)
     x, y = points[:, 0], points[:, 1]
     x[x <= 0.01] = -1.0
     x[x >= width - 0.01] = width + 1.0
@@ -63,11 +66,13 @@ def find_corners(points: np.ndarray, reach: int = 3, angle: float = 125.0) -> li
     cosine = np.sum(behind * ahead, axis=1) / np.maximum(np.linalg.norm(behind, axis=1) * np.linalg.norm(ahead, axis=1), 1e-9)
     opening = np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
     corners = []
+    taken = np.zeros(count, bool)  # within ``reach`` steps of a corner, around the loop
     for index in np.argsort(opening):
         if opening[index] >= angle:
             break
-        if all(min(abs(index - c), count - abs(index - c)) > reach for c in corners):
+        if not taken[index]:
             corners.append(int(index))
+            taken[np.arange(index - reach, index + reach + 1) % count] = True
     return sorted(corners)
 
 
@@ -117,18 +122,19 @@ def _fit_one(points: np.ndarray, t: np.ndarray, tangent_start: np.ndarray, tange
     along ``-tangent_end`` whose handle lengths fit ``points`` at parameters ``t`` best."""
     first, last = points[0], points[-1]
     s = 1 - t
-    a1 = (3 * s * s * t)[:, None] * tangent_start
-    a2 = (3 * s * t * t)[:, None] * tangent_end
-    rest = points - ((s ** 3 + 3 * s * s * t)[:, None] * first + (3 * s * t * t + t ** 3)[:, None] * last)
-    matrix = np.array([[np.sum(a1 * a1), np.sum(a1 * a2)], [np.sum(a1 * a2), np.sum(a2 * a2)]])
-    right = np.array([np.sum(a1 * rest), np.sum(a2 * rest)])
+    # The basis of each handle times its tangent: the normal equations' sums factor into
+    # dot products of the (K,) bases, which is far cheaper than summing (K, 2) products.
+    b1, b2 = 3 * s * s * t, 3 * s * t * t
+    rest = points - np.outer(s ** 3 + b1, first) - np.outer(b2 + t ** 3, last)
+    c11 = float(b1 @ b1) * float(tangent_start @ tangent_start)
+    c12 = float(b1 @ b2) * float(tangent_start @ tangent_end)
+    c22 = float(b2 @ b2) * float(tangent_end @ tangent_end)
+    x1, x2 = float(b1 @ (rest @ tangent_start)), float(b2 @ (rest @ tangent_end))
     chord = float(np.linalg.norm(last - first))
-    try:
-        alpha = np.linalg.solve(matrix, right)
-    except np.linalg.LinAlgError:
-        alpha = np.array([chord / 3, chord / 3])
-    if not np.all(np.isfinite(alpha)) or alpha.min() < 1e-6 * max(chord, 1e-9) or alpha.max() > 2 * max(chord, 1.0):
-        alpha = np.array([chord / 3, chord / 3])  # a degenerate solve: Schneider's fallback
+    determinant = c11 * c22 - c12 * c12
+    alpha = ((c22 * x1 - c12 * x2) / determinant, (c11 * x2 - c12 * x1) / determinant) if determinant != 0 else (math.nan, math.nan)
+    if not all(map(math.isfinite, alpha)) or min(alpha) < 1e-6 * max(chord, 1e-9) or max(alpha) > 2 * max(chord, 1.0):
+        alpha = (chord / 3, chord / 3)  # a singular or degenerate solve: Schneider's fallback
     return np.stack([first, first + alpha[0] * tangent_start, last + alpha[1] * tangent_end, last])
 
 
@@ -219,13 +225,13 @@ def mask_to_curves(mask: np.ndarray, tolerance: float, bridge_width: int = 3, co
     """A boolean (H, W) mask's outline as a closed cubic path (3S, 2), pixels: pieces
     bridged and holes slit open as for the polygon outline (``vector.geometry``), then
     fitted within ``tolerance`` px with its corners kept. Raises ValueError when empty."""
-    from vector.geometry import _bridge_pieces, _slit_holes
+    from vector.geometry import outline_mask
 
     mask = np.ascontiguousarray(mask, dtype=np.uint8)
     if not mask.any():
         raise ValueError("cannot outline an empty mask")
-    joined = _slit_holes(_bridge_pieces(mask, bridge_width)).astype(bool)
-    contour = _closed_contour(joined)
+    joined, origin = outline_mask(mask, bridge_width)
+    contour = _closed_contour(joined.astype(bool), origin, mask.shape)
     if len(contour) < 4 or abs(_area(contour)) < 1.0:
         from vector.geometry import mask_to_polygon, polygon_to_points
 

@@ -82,6 +82,21 @@ def _slit_holes(mask: np.ndarray) -> np.ndarray:
     return mask
 
 
+def outline_mask(mask: np.ndarray, bridge_width: int) -> tuple[np.ndarray, tuple[int, int]]:
+    """The part of a non-empty uint8 (H, W) mask whose outer boundary outlines it: its
+    pieces joined (``_bridge_pieces``) and its holes slit open (``_slit_holes``), in the
+    mask's box widened by the bridges' reach (clipped to the canvas). Returns that crop and
+    the canvas pixel (x, y) of its first pixel. Both steps label and measure the whole
+    array they get, once per piece or hole: on the box, not the canvas, a small region
+    costs what its size says."""
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    margin = bridge_width + 1
+    height, width = mask.shape
+    top, bottom = max(int(rows[0]) - margin, 0), min(int(rows[-1]) + margin + 1, height)
+    left, right = max(int(cols[0]) - margin, 0), min(int(cols[-1]) + margin + 1, width)
+    return _slit_holes(_bridge_pieces(mask[top:bottom, left:right], bridge_width)), (left, top)
+
+
 def mask_to_polygon(mask: np.ndarray, epsilon: float, bridge_width: int = 3) -> np.ndarray:
     """One closed polygon (V >= 3, 2) in pixels that outlines a boolean (H, W) mask.
 
@@ -95,8 +110,8 @@ def mask_to_polygon(mask: np.ndarray, epsilon: float, bridge_width: int = 3) -> 
     if not mask.any():
         raise ValueError("cannot outline an empty mask")
     height, width = mask.shape
-    mask = _slit_holes(_bridge_pieces(mask, bridge_width))
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    joined, origin = outline_mask(mask, bridge_width)
+    contours, _ = cv2.findContours(joined, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=origin)
     contour = max(contours, key=lambda c: (cv2.contourArea(c), len(c)))
     polygon = cv2.approxPolyDP(contour, float(epsilon), True).reshape(-1, 2).astype(np.float64)
     if len(polygon) >= 3 and abs(_signed_area(polygon)) > 0.5:
