@@ -102,7 +102,7 @@ visual:
   plateau_tolerance: 0.0    # stop a round's steps once the loss of the last plateau_window steps fell less than this share (0 = the paper's fixed schedule)
   plateau_window: 10
   final_cleanup: plain      # the last round's nearly invisible paths are removed too: plain = those mostly on the plain background | all | none (the paper)
-  skip_after_idle: 0.05     # a middle round keeping less than this share of its new paths skips to the last round (0 = the paper's schedule)
+  skip_after_idle: 0.2      # a middle round keeping less than this share of its new paths skips to the last round (0 = the paper's schedule)
   background: ${canvas.background}
   device: ${device}
 
