@@ -403,20 +403,37 @@ class VisualRefinement(Stage):
         """Merge overlapping visual-layer paths of near-equal fill; return how many merges."""
         import torch
 
-        from vector.raster import scene_masks
+        from vector.raster import scene_coverage
         from vector.scene import Scene
 
         candidates = [k for k, p in enumerate(scene.paths) if not p.frozen and p.layer == self._visual_layer]
         if len(candidates) < 2:
             return 0
-        masks = scene_masks(Scene(scene.width, scene.height, [scene.paths[k] for k in candidates]))
+        with torch.no_grad():
+            cov = scene_coverage(Scene(scene.width, scene.height, [scene.paths[k] for k in candidates]))
         fills = torch.stack([scene.paths[k].fill for k in candidates]).numpy()
-        flat = masks.reshape(len(candidates), -1).astype(np.float32)
-        overlap = flat @ flat.T
         distance = np.abs(fills[:, None, :] - fills[None, :, :]).sum(-1)
         min_overlap = max(1.0, self.merge_min_overlap * self._area)
-        pairs = [(overlap[a, b], a, b) for a in range(len(candidates)) for b in range(a + 1, len(candidates))
-                 if overlap[a, b] >= min_overlap and distance[a, b] <= self.merge_colour_distance]
+        # Shared pixels (coverage >= 0.5 in both) are counted only for pairs of near-equal fill,
+        # inside the meeting of their boxes: dense masks of every path cost a canvas each
+        # (a gigabyte at 1024 px) for the few pairs that can merge.
+        inside = {}
+
+        def drawn(k: int) -> np.ndarray:
+            if k not in inside:
+                inside[k] = cov.crop(k).numpy() >= 0.5
+            return inside[k]
+
+        pairs = []
+        for a, b in zip(*np.nonzero(np.triu(distance <= self.merge_colour_distance, 1))):
+            (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = cov.boxes[a], cov.boxes[b]
+            x0, y0, x1, y1 = max(ax0, bx0), max(ay0, by0), min(ax1, bx1), min(ay1, by1)
+            if x1 <= x0 or y1 <= y0:
+                continue
+            shared = np.count_nonzero(drawn(a)[y0 - ay0:y1 - ay0, x0 - ax0:x1 - ax0]
+                                      & drawn(b)[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0])
+            if shared >= min_overlap:
+                pairs.append((shared, int(a), int(b)))
         pairs.sort(key=lambda item: -item[0])
         used: set[int] = set()
         merged = []
@@ -424,7 +441,7 @@ class VisualRefinement(Stage):
             if a in used or b in used:
                 continue
             used |= {a, b}
-            union = masks[a] | masks[b]
+            union = (cov.dense(a) >= 0.5).numpy() | (cov.dense(b) >= 0.5).numpy()
             merged.append((self.trace(union),
                            (fills[a] + fills[b]) / 2.0))
         gone = {candidates[k] for k in used}

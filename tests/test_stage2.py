@@ -185,8 +185,11 @@ def test_merging_joins_overlapping_paths_of_one_colour():
     scene.append(square(10, 10, 20), (0.2, 0.5, 0.8, 1.0), layer=1, role="visual")
     scene.append(square(20, 20, 20), (0.22, 0.5, 0.8, 1.0), layer=1, role="visual")
     scene.append(square(45, 5, 10), (0.2, 0.5, 0.8, 1.0), layer=1, role="visual")  # apart: kept
+    # Side by side: their boxes (with the 1 px band) meet, their pixels do not: kept.
+    scene.append(square(30, 45, 10), (0.2, 0.5, 0.8, 1.0), layer=1, role="visual")
+    scene.append(square(41, 45, 10), (0.2, 0.5, 0.8, 1.0), layer=1, role="visual")
     assert refinement().merge_similar(scene) == 1
-    assert len(scene) == 3
+    assert len(scene) == 5
     merged = scene.paths[-1]
     assert merged.fill[0].item() == pytest.approx(0.21, abs=1e-6)
     from vector.raster import coverage
