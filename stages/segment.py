@@ -269,7 +269,13 @@ def is_flat(image: np.ndarray, min_area: float = 100.0, share: float = 0.5, labe
     key = (hashlib.sha1(image.view(np.uint8)).hexdigest(), image.shape, image.dtype.str, float(min_area), float(share))
     if key not in _FLAT:
         labels = colour_labels(image) if labels is None else labels
-        flat = sum(int(piece.sum()) for piece in pieces_of_labels(labels, max(min_area * length_scale(image) ** 2, 1)))
+        least = max(min_area * length_scale(image) ** 2, 1)
+        # A colour with fewer pixels than a piece needs has no piece: left out before the
+        # pieces are looked for, a photo's hundred thousand colours cost one count, not a
+        # pass each (6.5 s -> a fraction of a second at 1024 px), with the same pieces.
+        common = np.bincount(labels.ravel()) >= least
+        labels = np.where(common[labels], labels, -1)
+        flat = sum(int(piece.sum()) for piece in pieces_of_labels(labels, least))
         if len(_FLAT) >= 64:
             _FLAT.clear()
         # pieces_of_labels fills holes, so a region around others counts them too: bound it.
