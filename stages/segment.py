@@ -14,7 +14,7 @@ import logging
 from pathlib import Path
 
 import numpy as np
-from skimage.segmentation import felzenszwalb, slic
+from skimage.segmentation import felzenszwalb
 
 from pipeline import Stage, UserError
 from stages.images import length_scale
@@ -102,6 +102,8 @@ class HierarchicalSegmenter(Segmenter):
         self.num_segments, self.compactness, self.thresholds = int(num_segments), float(compactness), thresholds
 
     def segment(self, image):
+        from skimage.segmentation import slic  # here: it loads scipy.cluster, a quarter second
+
         superpixels = slic(image, n_segments=self.num_segments, compactness=self.compactness, start_label=0,
                            channel_axis=-1)
         return merge_regions(superpixels, image, self.thresholds)

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from skimage.segmentation import slic
 
 from pipeline import Stage, UserError
 from stages.images import length_scale, save_png, total_variation
@@ -103,6 +102,8 @@ class SlicSimplifier(Simplifier):
         self.compactness = float(compactness)
 
     def simplify(self, image):
+        from skimage.segmentation import slic  # here: it loads scipy.cluster, a quarter second
+
         levels = []
         for count in self.num_segments:
             labels = slic(image, n_segments=count, compactness=self.compactness, start_label=0, channel_axis=-1)
