@@ -82,20 +82,21 @@ def error_regions(error: np.ndarray, bins: int, count: int, min_area: float,
     index = np.where(positive, np.digitize(error, edges[1:-1]), -1)
     if owner is not None:
         index = np.where(positive, index * (int(owner.max()) + 1) + owner, -1)
-    candidates = []  # (size, bin, label)
-    for value in np.unique(index[positive]):
-        labels, found = ndimage.label(index == value)
-        sizes = np.bincount(labels.ravel(), minlength=found + 1)[1:]
-        for label in np.flatnonzero(sizes >= max(min_area, 1)):
-            candidates.append((int(sizes[label]), int(value), int(label) + 1))
-    candidates.sort(key=lambda c: (-c[0], c[1], c[2]))
-    chosen = candidates[:count]
-    regions = []
-    for value in sorted({c[1] for c in chosen}):
-        labels, _ = ndimage.label(index == value)
-        regions += [(c, labels == c[2]) for c in chosen if c[1] == value]
-    regions.sort(key=lambda item: (-item[0][0], item[0][1], item[0][2]))
-    return [mask for _, mask in regions]
+    from skimage.measure import label
+
+    # Every bin's regions in one labelling: connected pixels of one value share a label, and
+    # labels count in scan order, so within a bin they keep the order of a bin-by-bin pass.
+    labels = label(index + 1, background=0, connectivity=1)
+    sizes = np.bincount(labels.ravel())
+    found = np.flatnonzero(sizes >= max(min_area, 1))
+    found = found[found > 0]
+    if not len(found):
+        return []
+    value = np.zeros(len(sizes), index.dtype)
+    value[labels.ravel()] = index.ravel()  # one bin per label: whichever pixel writes last agrees
+    value = value[found]
+    order = np.lexsort((found, value, -sizes[found]))[:count]
+    return [labels == found[k] for k in order]
 
 
 def boundary_weight(mask: np.ndarray, distance: float) -> np.ndarray:
