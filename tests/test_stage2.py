@@ -48,6 +48,19 @@ def test_error_regions_are_ranked_by_size():
     assert error_regions(np.zeros((8, 8)), bins=4, count=3, min_area=1) == []
 
 
+def test_error_regions_of_touching_bins_stay_apart_and_ties_go_to_the_lower_bin():
+    error = np.zeros((16, 16))
+    error[0:4, 0:4] = 0.9   # 16 px, high bin, first in scan order
+    error[0:4, 4:8] = 0.1   # 16 px, low bin, touching it
+    error[8:10, 0:2] = 0.1  # 4 px, low bin
+    error[9, 2] = 0.9       # beside the low bin only: a region of its own
+    error[14, 10:13] = 0.9  # 3 px; now half the pixels are high, so the median splits the bins
+    regions = error_regions(error, bins=2, count=5, min_area=1)
+    assert [int(r.sum()) for r in regions] == [16, 16, 4, 3, 1]
+    assert regions[0][0, 4] and regions[1][0, 0]  # the tie: the low bin first
+    assert not (regions[0] & regions[1]).any()
+
+
 def test_live_circles_start_inside_a_non_convex_region():
     region = np.zeros((64, 64), bool)
     region[4:60, 4:12] = True    # an L: its centroid lies outside it
