@@ -266,7 +266,7 @@ def is_flat(image: np.ndarray, min_area: float = 100.0, share: float = 0.5, labe
     (at 512) or more cover ``share`` of it. A photo, or a blurred level, is not.
 
     The answer is kept by the image's content: the segmenter, the layering and the colour
-    fit all ask it of the input, and on a 512 px photo it takes a second."""
+    fit all ask it of the input."""
     image = np.ascontiguousarray(image)
     key = (hashlib.sha1(image.view(np.uint8)).hexdigest(), image.shape, image.dtype.str, float(min_area), float(share))
     if key not in _FLAT:

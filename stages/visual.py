@@ -417,7 +417,7 @@ class VisualRefinement(Stage):
         min_overlap = max(1.0, self.merge_min_overlap * self._area)
         # Shared pixels (coverage >= 0.5 in both) are counted only for pairs of near-equal fill,
         # inside the meeting of their boxes: dense masks of every path cost a canvas each
-        # (a gigabyte at 1024 px) for the few pairs that can merge.
+        # (half a gigabyte of floats at 1024 px) for the few pairs that can merge.
         inside = {}
 
         def drawn(k: int) -> np.ndarray:
