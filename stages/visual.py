@@ -56,6 +56,7 @@ from tqdm import tqdm
 from pipeline import Stage, UserError
 from stages.images import REFERENCE_SIZE, length_scale
 from stages.init_paths import check_outline, trace_path
+from stages.masks import BoxedMask
 
 # torch and the vector core are imported where they are used: a fully cached run never needs them.
 if TYPE_CHECKING:
@@ -418,21 +419,17 @@ class VisualRefinement(Stage):
         # Shared pixels (coverage >= 0.5 in both) are counted only for pairs of near-equal fill,
         # inside the meeting of their boxes: dense masks of every path cost a canvas each
         # (half a gigabyte of floats at 1024 px) for the few pairs that can merge.
-        inside = {}
+        boxed: dict[int, BoxedMask] = {}
 
-        def drawn(k: int) -> np.ndarray:
-            if k not in inside:
-                inside[k] = cov.crop(k).numpy() >= 0.5
-            return inside[k]
+        def drawn(k: int) -> BoxedMask:
+            if k not in boxed:
+                crop = cov.crop(k).numpy() >= 0.5
+                boxed[k] = BoxedMask(cov.boxes[k][1], cov.boxes[k][0], crop, int(np.count_nonzero(crop)))
+            return boxed[k]
 
         pairs = []
         for a, b in zip(*np.nonzero(np.triu(distance <= self.merge_colour_distance, 1))):
-            (ax0, ay0, ax1, ay1), (bx0, by0, bx1, by1) = cov.boxes[a], cov.boxes[b]
-            x0, y0, x1, y1 = max(ax0, bx0), max(ay0, by0), min(ax1, bx1), min(ay1, by1)
-            if x1 <= x0 or y1 <= y0:
-                continue
-            shared = np.count_nonzero(drawn(a)[y0 - ay0:y1 - ay0, x0 - ax0:x1 - ax0]
-                                      & drawn(b)[y0 - by0:y1 - by0, x0 - bx0:x1 - bx0])
+            shared = drawn(a).intersection(drawn(b))
             if shared >= min_overlap:
                 pairs.append((shared, int(a), int(b)))
         pairs.sort(key=lambda item: -item[0])
