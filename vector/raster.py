@@ -442,7 +442,8 @@ class _OverByLevel(torch.autograd.Function):
         x0, y0, x1, y1 = torch.tensor([boxes[k] for k in paths], device=device).unbind(1)
         w = x1 - x0
         per_path = torch.stack([w, torch.tensor([offsets[k] for k in paths], device=device), x0, y0], 1)
-        path, rank = _enumerate((y1 - y0) * w)
+        areas = (y1 - y0) * w
+        path, rank = _enumerate(areas)
         pw, poffset, px0, py0 = per_path.index_select(0, path).unbind(1)
         row = torch.div(rank, pw, rounding_mode="floor")
         column = rank - row * pw
@@ -452,9 +453,9 @@ class _OverByLevel(torch.autograd.Function):
         alpha = alphas.index_select(0, owner)
         opacity = values.index_select(0, entry) * alpha
         colour = colours.index_select(0, owner)
-        counts = [0] * (max(level) + 1)
-        for i, k in zip(order, paths):
-            counts[level[i]] += (boxes[k][3] - boxes[k][1]) * (boxes[k][2] - boxes[k][0])
+        counts = [0] * (max(level) + 1)  # pixels per level
+        for i, area in zip(order, areas.tolist()):
+            counts[level[i]] += area
         image = background.reshape(-1, channels).clone()
         below = image.new_empty(pixel.shape[0], channels)
         start = 0
