@@ -219,9 +219,8 @@ def test_both_walks_composite_alike(monkeypatch, background):
     results = []
     for area in (0, 10 ** 9):
         monkeypatch.setattr(raster, "LEVEL_AREA", area)
-        values = coverage(points, 24, 24).values.detach().requires_grad_()
         cov = coverage(points, 24, 24)
-        cov.values = values
+        values = cov.values = cov.values.detach().requires_grad_()
         colours = fills.clone().requires_grad_()
         image = composite(cov, colours, background)
         grads = torch.autograd.grad((image * weights[..., :image.shape[-1]]).sum(), [values, colours])
