@@ -91,7 +91,8 @@ visual:
   remove_threshold: 7.0     # render change (sum |diff| at 512 x 512) below which a path is removed
   merge_min_overlap: 3.0    # px at 512 two paths must share to be merged ...
   merge_colour_distance: 0.1   # ... with RGBA fills this close (L1)
-  lr_points: 1.0
+  lr_points: 4.0            # Adam's step for the points, px at 512, scaled with the canvas side (the paper: 1.0 at 512)
+  lr_points_flat: 2.0       # ... on flat-colour artwork, whose error is along exact edges (null = lr_points everywhere)
   lr_colours: 0.01
   betas: [0.9, 0.9]
   eps: 1.0e-6
@@ -131,6 +132,7 @@ evaluation:
 # 50 structure + 5 x 100 visual + 4 x 50 clean-up = 750.
 baselines:
   iterations: 750
+  lr_points: 2.0            # px at 512: LIVE's and DiffVG's step of 1 px on their 256 px canvases
   random_paths:
     _target_: stages.baselines.RandomPaths
     num_paths: ${num_paths}

@@ -29,7 +29,12 @@ removal changes the render by at most ``remove_threshold`` (sum of absolute diff
 over pixels and channels, at 512 x 512, scaled by area) are removed; two visual paths
 overlapping on at least ``merge_min_overlap`` pixels with RGBA fills within
 ``merge_colour_distance`` (L1) are merged into one traced path on top; then
-``cleanup_iterations`` more steps. Lengths are pixels at 512 px, scaled to the canvas.
+``cleanup_iterations`` more steps. Lengths are pixels at 512 px, scaled to the canvas;
+so is Adam's step for the points (``lr_points``), so that a path travels the same share of
+the picture in a round at any canvas size. ``lr_points_flat`` (not in the paper), when
+given, replaces it on flat-colour artwork (``stages.segment.is_flat``): there the error
+left is along exact edges, which a smaller step fits better, while a photo's paths have
+texture to cross.
 
 ``final_cleanup`` (not in the paper): the last round's paths are judged by the same
 removal rule too (no merging, no more steps): ``plain``, those lying mostly (half their
@@ -131,8 +136,9 @@ class VisualRefinement(Stage):
                  cleanup_iterations: int = 50, error_threshold: float = 0.025, bins: int = 137,
                  min_region_area: float = 1.0, epsilon: float = 5.0, bridge_width: float = 3.0,
                  insert_cover: float = 0.7, insert_area_ratio: float = 1.1, remove_threshold: float = 7.0,
-                 merge_min_overlap: float = 3.0, merge_colour_distance: float = 0.1, lr_points: float = 1.0,
-                 lr_colours: float = 0.01, betas=(0.9, 0.9), eps: float = 1e-6, background=(1.0, 1.0, 1.0),
+                 merge_min_overlap: float = 3.0, merge_colour_distance: float = 0.1, lr_points: float = 2.0,
+                 lr_points_flat: float | None = None, lr_colours: float = 0.01, betas=(0.9, 0.9), eps: float = 1e-6,
+                 background=(1.0, 1.0, 1.0),
                  schedule=None, cleanup: bool = True, init_shape: str = "trace", init_radius: float | None = None,
                  udf_distance: float | None = None, xing_weight: float = 0.0, contain_weight: float = 0.0,
                  outline: str = "polygon", fit_tolerance: float = 1.0, split_at_objects: bool = False,
@@ -150,6 +156,7 @@ class VisualRefinement(Stage):
         self.plateau_tolerance, self.plateau_window = float(plateau_tolerance), int(plateau_window)
         self.plain_background = None if plain_background is None else float(plain_background)
         self._plain = None  # the input's plain background (H, W) bool, set by run()
+        self._flat = False  # whether the input is flat-colour artwork, set by run() where it matters
         check_outline(outline, fit_tolerance, "visual")
         if contain_in not in ("segment", "structure"):
             raise UserError(f"visual.contain_in must be segment or structure, got {contain_in!r}")
@@ -167,6 +174,7 @@ class VisualRefinement(Stage):
         self.remove_threshold, self.merge_min_overlap = float(remove_threshold), float(merge_min_overlap)
         self.merge_colour_distance = float(merge_colour_distance)
         self.lr_points, self.lr_colours, self.betas, self.eps = float(lr_points), float(lr_colours), tuple(betas), float(eps)
+        self.lr_points_flat = None if lr_points_flat is None else float(lr_points_flat)
         self.background = tuple(float(c) for c in background)
         self.schedule = None if schedule is None else [int(n) for n in schedule]
         if self.schedule is not None and (not self.schedule or min(self.schedule) < 1):
@@ -283,7 +291,8 @@ class VisualRefinement(Stage):
         # few kernels, not a few per path (the same updates, element by element).
         sizes = [scene.paths[k].points.shape[0] for k in movable]
         flat = torch.cat([scene.paths[k].points for k in movable]).clone().requires_grad_()
-        optimizer = Adam([{"params": [flat], "lr": self.lr_points},
+        step = self.lr_points_flat if self._flat and self.lr_points_flat is not None else self.lr_points
+        optimizer = Adam([{"params": [flat], "lr": step * self._scale},
                            {"params": [fills], "lr": self.lr_colours}], betas=self.betas, eps=self.eps)
         slot = {k: j for j, k in enumerate(movable)}
         fresh = [k for k, p in enumerate(scene.paths) if p.id in new and not p.frozen]
@@ -493,6 +502,10 @@ class VisualRefinement(Stage):
         target = torch.as_tensor(picture, device=device)
         self._bg = torch.tensor(self.background, device=device)
         self._scale = length_scale(picture)
+        if self.lr_points_flat is not None:
+            from stages.segment import is_flat
+
+            self._flat = is_flat(picture)
         self._area = picture.shape[0] * picture.shape[1] / REFERENCE_SIZE ** 2
         self._visual_layer = max((p.layer for p in scene.paths), default=-1) + 1
         self._kept_weight = np.zeros(picture.shape[:2], np.float32)

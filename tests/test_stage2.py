@@ -21,7 +21,7 @@ SVG = "{http://www.w3.org/2000/svg}"
 
 
 def refinement(**overrides):
-    settings = dict(num_paths=10, iterations=3, cleanup_iterations=2)
+    settings = dict(num_paths=10, iterations=3, cleanup_iterations=2, lr_points=8.0)  # 1 px a step at 64 px
     settings.update(overrides)
     stage = VisualRefinement(**settings)
     stage._bg = torch.ones(3)
@@ -163,7 +163,8 @@ def test_the_final_clean_up_leaves_no_path_it_would_remove():
     picture[40:50, 30:44] = (0.7, 0.2, 0.1)
 
     def result(final):  # a picture done with two paths, asked for 30: the last round adds slivers
-        stage = VisualRefinement(num_paths=30, rounds=2, iterations=20, cleanup_iterations=5, final_cleanup=final)
+        stage = VisualRefinement(num_paths=30, rounds=2, iterations=20, cleanup_iterations=5, final_cleanup=final,
+                                 lr_points=8.0)
         out = stage.run(scene=simple_scene().to_arrays(), image={"image": picture.astype(np.float32)})
         return Scene.from_arrays(out), out["rounds"][-1]
 
@@ -347,3 +348,40 @@ def test_no_path_is_added_to_patch_the_plain_background():
         stage.add_paths(scene, 6, image, image)
         patched[plain] = int((scene_masks(scene)[2:].any(0) & white).sum())  # new paths on the background
     assert patched[None] > 100 and patched[0.1] < 0.2 * patched[None]
+
+
+def test_the_step_of_the_points_is_a_length_scaled_with_the_canvas():
+    from vector.raster import render_scene
+
+    def largest_move(scale, flat=False, **settings):
+        scene = simple_scene()
+        scene.append(square(20, 20, 12), (0.2, 0.3, 0.8, 1.0), layer=1)
+        target = render_scene(scene).detach().clone()
+        scene.paths[1].points += 1.5  # off its place: every point has a gradient
+        start = scene.paths[1].points.clone()
+        stage = refinement(eps=1e-12, **settings)  # eps far below the gradients: the step is the rate
+        stage._scale, stage._flat = scale, flat
+        stage.optimise(scene, target, 1, "one step")
+        return float((scene.paths[1].points - start).abs().max())
+
+    # Adam's first step moves a point by its learning rate: 8 px at 512 is 1 px at 64, 2 at 128.
+    assert largest_move(64 / 512) == pytest.approx(1.0, abs=1e-3)
+    assert largest_move(128 / 512) == pytest.approx(2.0, abs=1e-3)
+    assert largest_move(64 / 512, flat=True, lr_points_flat=4.0) == pytest.approx(0.5, abs=1e-3)
+    assert largest_move(64 / 512, flat=False, lr_points_flat=4.0) == pytest.approx(1.0, abs=1e-3)
+
+
+def test_flat_artwork_takes_the_flat_step():
+    from vector.raster import render_scene
+
+    picture = render_scene(simple_scene()).detach().numpy().copy()
+    picture[10:22, 10:22] = (0.1, 0.2, 0.7)  # flat colour: stages.segment.is_flat
+
+    def result(**settings):
+        stage = VisualRefinement(num_paths=3, rounds=1, iterations=4, **settings)
+        out = stage.run(scene=simple_scene().to_arrays(), image={"image": picture.astype(np.float32)})
+        return out["scene_points"]
+
+    flat_step = result(lr_points=8.0, lr_points_flat=4.0)
+    assert np.array_equal(flat_step, result(lr_points=0.5, lr_points_flat=4.0))
+    assert not np.array_equal(flat_step, result(lr_points=8.0, lr_points_flat=8.0))

@@ -6,7 +6,7 @@ optimize:
   rounds: 1
   iterations: ${baselines.iterations}
   cleanup: false
-  lr_points: ${visual.lr_points}
+  lr_points: ${baselines.lr_points}
   lr_colours: ${visual.lr_colours}
   background: ${canvas.background}
   device: ${device}

@@ -21,7 +21,7 @@ optimize:
   udf_distance: 20.0        # LIVE's UDF loss: the error counts within this distance of the new paths' boundary (px at 512)
   xing_weight: 3.3e-6       # LIVE's Xing loss: its 0.01 x 1e-3, over 3 for our error averaged over the channels
   epsilon: ${visual.epsilon}
-  lr_points: ${visual.lr_points}
+  lr_points: ${baselines.lr_points}
   lr_colours: ${visual.lr_colours}
   background: ${canvas.background}
   device: ${device}

@@ -14,6 +14,7 @@ optimize_all:
   rounds: 1
   iterations: ${share:${baselines.iterations},2,3}
   cleanup: false
+  lr_points: ${baselines.lr_points}
   background: ${canvas.background}
   device: ${device}
 reduce:
@@ -26,6 +27,7 @@ optimize_kept:
   rounds: 1
   iterations: ${rest_of_share:${baselines.iterations},2,3}
   cleanup: false
+  lr_points: ${baselines.lr_points}
   background: ${canvas.background}
   device: ${device}
 stages:

@@ -1,0 +1,82 @@
+"""Resolution-independent quality: the same image and path count optimised at two canvas
+sizes, both SVGs drawn (by resvg) at the smaller size and compared with the input there.
+
+    python bench/resolution_bench.py                         # 7 images, 128 paths, 256 vs 512 px
+    python bench/resolution_bench.py --images robot --sizes 256 512 --paths 64
+
+A ratio above 1 means the larger canvas gives the worse picture at the small size. Also
+prints how many paths each run kept (fewer than asked: the run found nothing left to place).
+"""
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+IMAGES = ["astronaut", "chelsea", "coffee", "robot", "butterfly", "icecream", "house"]
+
+
+def render(svg_text: str, width: int, height: int) -> np.ndarray:
+    """RGB in [0, 1] (height, width, 3) of an SVG drawn by resvg at width x height pixels."""
+    import resvg_py
+    from PIL import Image
+
+    svg_text = re.sub(r'(<svg[^>]*?)\swidth="[^"]*"', rf'\1 width="{width}"', svg_text, count=1)
+    svg_text = re.sub(r'(<svg[^>]*?)\sheight="[^"]*"', rf'\1 height="{height}"', svg_text, count=1)
+    png = resvg_py.svg_to_bytes(svg_string=svg_text)
+    with Image.open(io.BytesIO(bytes(png))) as image:
+        rgba = np.asarray(image.convert("RGBA"), dtype=np.float64) / 255.0
+    return rgba[..., :3] * rgba[..., 3:] + (1.0 - rgba[..., 3:])  # white where nothing is drawn
+
+
+def main() -> None:
+    from stages.load import decode, fit_canvas
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--images", nargs="*", default=IMAGES)
+    parser.add_argument("--paths", type=int, default=128)
+    parser.add_argument("--sizes", nargs=2, type=int, default=[256, 512], metavar=("SMALL", "LARGE"))
+    parser.add_argument("--json", help="also write the rows to this file")
+    parser.add_argument("overrides", nargs="*", help="extra config overrides, key=value")
+    args = parser.parse_args()
+    small, large = args.sizes
+    rows = []
+    print(f"| image | MSE {small} px run | MSE {large} px run | ratio | paths {small} | paths {large} |")
+    print("|---|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as scratch:
+        env = dict(os.environ, LAYERVEC_CACHE_DIR=str(Path(scratch) / "cache"))
+        for image in args.images:
+            source = REPO / "data" / f"{image}.png"
+            target = fit_canvas(decode(source), small).astype(np.float64)
+            row = {"image": image}
+            for size in (small, large):
+                out = Path(scratch) / f"{image}-{size}"
+                subprocess.run([sys.executable, str(REPO / "run.py"), f"input={source}", f"num_paths={args.paths}",
+                                f"canvas.size={size}", f"hydra.run.dir={out}", *args.overrides],
+                               env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                drawn = render((out / "final.svg").read_text(), target.shape[1], target.shape[0])
+                row[f"mse_{size}"] = float(np.mean((drawn - target) ** 2))
+                row[f"paths_{size}"] = json.loads((out / "metrics.json").read_text())["num_paths"]
+            row["ratio"] = row[f"mse_{large}"] / row[f"mse_{small}"]
+            rows.append(row)
+            print(f"| {image} | {row[f'mse_{small}']:.5f} | {row[f'mse_{large}']:.5f} | {row['ratio']:.2f} | "
+                  f"{row[f'paths_{small}']} | {row[f'paths_{large}']} |", flush=True)
+    ratios = np.array([r["ratio"] for r in rows])
+    print(f"\nratio: mean {ratios.mean():.2f}, worst {ratios.max():.2f}; "
+          f"{int((ratios <= 1.0).sum())} of {len(rows)} images at least as good at {large} px")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+
+
+if __name__ == "__main__":
+    main()
