@@ -45,7 +45,7 @@ init_paths:
   epsilon: 2.0              # Douglas-Peucker tolerance, px at 512 (the release: 5)
   bridge_width: 3.0         # width of the lines joining a mask's pieces, px at 512
   outline: curves           # curves: fitted cubics, corners kept | polygon: Douglas-Peucker, straight segments (the paper)
-  fit_tolerance: 1.0        # curves: largest distance of the outline from the mask's boundary, px at 512
+  fit_tolerance: 1.0        # curves: largest distance of the outline from the mask's boundary, px at 512 (at most half a canvas px)
   complete_hidden: false    # grow each structure mask, within its convex hull, under the masks in front of it
 
 structure:

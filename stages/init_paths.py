@@ -51,6 +51,18 @@ def trace_path(mask: np.ndarray, epsilon: float, bridge_width: float, outline: s
     return polygon_to_points(mask_to_polygon(mask, epsilon, width))
 
 
+# Whatever the canvas, an outline farther than half a pixel from its mask's boundary draws
+# wrong edge pixels; on a plain background nothing in Stage II mends them (no path goes
+# there), so the scaled tolerance stops at this many pixels of the canvas.
+MAX_MISFIT = 0.5
+
+
+def outline_tolerance(fit_tolerance: float, scale: float) -> float:
+    """The curve fit's tolerance in canvas px: ``fit_tolerance`` (px at 512) times the
+    canvas ``scale`` (``stages.images.length_scale``), at most ``MAX_MISFIT``."""
+    return min(fit_tolerance * scale, MAX_MISFIT)
+
+
 def check_outline(outline: str, tolerance: float, node: str) -> None:
     if outline not in OUTLINES:
         raise UserError(f"{node}.outline must be one of {', '.join(OUTLINES)}, got {outline!r}")
@@ -106,7 +118,7 @@ class DouglasPeuckerInit(Stage):
         scene = Scene(width, height)
         for mask, visible, index, layer in zip(chosen, masks[indices], indices, layer_of):
             points = trace_path(mask, self.epsilon * scale, self.bridge_width * scale, self.outline,
-                                self.fit_tolerance * scale)
+                                outline_tolerance(self.fit_tolerance, scale))
             path = scene.append(points, mean_colour(picture, visible), layer=int(layer), role="structure")
             path.id = int(index)
         return {**scene.to_arrays(), "masks": pack(chosen), "canvas": [width, height]}

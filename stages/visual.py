@@ -60,7 +60,7 @@ from tqdm import tqdm
 
 from pipeline import Stage, UserError
 from stages.images import REFERENCE_SIZE, length_scale
-from stages.init_paths import check_outline, trace_path
+from stages.init_paths import check_outline, outline_tolerance, trace_path
 from stages.masks import BoxedMask
 
 # torch and the vector core are imported where they are used: a fully cached run never needs them.
@@ -244,7 +244,7 @@ class VisualRefinement(Stage):
     def trace(self, region: np.ndarray):
         """The outline of a region, as the structure paths are traced (``init_paths``)."""
         return trace_path(region, self.epsilon * self._scale, self.bridge_width * self._scale, self.outline,
-                          self.fit_tolerance * self._scale)
+                          outline_tolerance(self.fit_tolerance, self._scale))
 
     def new_path(self, region: np.ndarray):
         """A path for an error region: its traced outline, or (LIVE) a circle: of the region's

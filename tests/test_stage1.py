@@ -12,7 +12,7 @@ from PIL import Image
 
 from conftest import FAST, run_pipeline
 from stages.color import DominantColour, MseColour
-from stages.init_paths import DouglasPeuckerInit, trace_path
+from stages.init_paths import MAX_MISFIT, DouglasPeuckerInit, outline_tolerance, trace_path
 from stages.layer_masks import LayerMasks, select_structure
 from stages.masks import clean, pack, pieces_of_labels
 from stages.segment import FelzenszwalbSegmenter, HierarchicalSegmenter, load_masks, merge_regions
@@ -150,6 +150,16 @@ def test_disc_init_matches_its_mask():
     mask = disc(30.5, 33.5, 18)
     drawn = coverage_of(trace_path(mask, epsilon=5.0 * SIZE / 512, bridge_width=1))
     assert np.sum(drawn & mask) / np.sum(drawn | mask) >= 0.95
+
+
+def test_the_outline_tolerance_scales_with_the_canvas_up_to_half_a_pixel():
+    assert outline_tolerance(1.0, 128 / 512) == pytest.approx(0.25)
+    assert outline_tolerance(1.0, 256 / 512) == pytest.approx(0.5)
+    assert outline_tolerance(1.0, 1024 / 512) == MAX_MISFIT == 0.5  # not 2 px at 1024
+    rows, cols = np.ogrid[:256, :256]
+    big = (rows - 128.3) ** 2 + (cols - 127.6) ** 2 < 100.0 ** 2  # a larger canvas: more segments, not a looser fit
+    loose, capped = (trace_path(big, 1.0, 1, "curves", t).shape[0] for t in (2.0, outline_tolerance(1.0, 2.0)))
+    assert capped > loose
 
 
 @pytest.mark.parametrize("mask", [
