@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
+from pipeline_bench import IMAGES, REPO  # the same development images
+
 sys.path.insert(0, str(REPO))
-IMAGES = ["astronaut", "chelsea", "coffee", "robot", "butterfly", "icecream", "house"]
 
 
 def render(svg_text: str, width: int, height: int) -> np.ndarray:
