@@ -10,7 +10,6 @@ prints how many paths each run kept (fewer than asked: the run found nothing lef
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import os
 import re
@@ -28,14 +27,11 @@ sys.path.insert(0, str(REPO))
 
 def render(svg_text: str, width: int, height: int) -> np.ndarray:
     """RGB in [0, 1] (height, width, 3) of an SVG drawn by resvg at width x height pixels."""
-    import resvg_py
-    from PIL import Image
+    from stages.objects import rasterise
 
     svg_text = re.sub(r'(<svg[^>]*?)\swidth="[^"]*"', rf'\1 width="{width}"', svg_text, count=1)
     svg_text = re.sub(r'(<svg[^>]*?)\sheight="[^"]*"', rf'\1 height="{height}"', svg_text, count=1)
-    png = resvg_py.svg_to_bytes(svg_string=svg_text)
-    with Image.open(io.BytesIO(bytes(png))) as image:
-        rgba = np.asarray(image.convert("RGBA"), dtype=np.float64) / 255.0
+    rgba = rasterise(svg_text).astype(np.float64)
     return rgba[..., :3] * rgba[..., 3:] + (1.0 - rgba[..., 3:])  # white where nothing is drawn
 
 

@@ -51,14 +51,20 @@ def source_beside(image_path: str | Path) -> Path:
     return Path(image_path).with_suffix(".svg")
 
 
-def rasterise_alpha(svg_text: str) -> np.ndarray:
-    """Alpha channel in [0, 1] (H, W) of an SVG rendered at its own width and height."""
+def rasterise(svg_text: str) -> np.ndarray:
+    """RGBA in [0, 1] (H, W, 4), not premultiplied, of an SVG rendered by resvg at its own
+    width and height."""
     import resvg_py
     from PIL import Image
 
     png = resvg_py.svg_to_bytes(svg_string=svg_text)
     with Image.open(io.BytesIO(bytes(png))) as image:
-        return np.asarray(image.convert("RGBA"), dtype=np.float32)[..., 3] / 255.0
+        return np.asarray(image.convert("RGBA"), dtype=np.float32) / 255.0
+
+
+def rasterise_alpha(svg_text: str) -> np.ndarray:
+    """Alpha channel in [0, 1] (H, W) of an SVG rendered at its own width and height."""
+    return rasterise(svg_text)[..., 3]
 
 
 def object_masks(svg_text: str, width: int, height: int) -> np.ndarray:
