@@ -37,11 +37,13 @@ layer_masks:
   plain_background: 0.1     # RGB distance: masks mostly inside the plain background are not drawn in front (null = off, the paper)
   background_share: 0.8     # ... "mostly": this share of the mask
   same_colour: 0.1          # RGB distance: a mask in front of the mask it lies in, with its colour, is a piece of it and dropped (null = off, the paper)
+  min_area: ${segmenter.min_area}   # px at 512: a mask the plain background cut leaves smaller than this is left out
 
 init_paths:
   _target_: stages.init_paths.DouglasPeuckerInit
   num_paths: ${num_paths}
   structure_fraction: 0.125 # share of num_paths the structure layers may use (the paper: at most 0.5; the release: 0.4)
+  structure_fraction_flat: 0.25   # ... on flat-colour artwork, whose masks are its objects (null = structure_fraction everywhere)
   epsilon: 2.0              # Douglas-Peucker tolerance, px at 512 (the release: 5)
   bridge_width: 3.0         # width of the lines joining a mask's pieces, px at 512
   outline: curves           # curves: fitted cubics, corners kept | polygon: Douglas-Peucker, straight segments (the paper)

@@ -1,7 +1,10 @@
 """Step 4: one closed path per structure mask, by tracing and Douglas-Peucker.
 
 The structure budget ``structure_fraction * num_paths`` picks the background and the
-largest layered masks (``stages.layer_masks.select_structure``). Each mask's outline
+largest layered masks (``stages.layer_masks.select_structure``); ``structure_fraction_flat``
+(not in the paper), when given, replaces the fraction on flat-colour artwork
+(``stages.segment.is_flat``), whose masks are its objects, where a photo's largest masks
+are colour amalgams that Stage II has to paint over. Each mask's outline
 (pieces bridged, holes slit open) is, with ``outline: polygon`` (the paper's), simplified
 with tolerance ``epsilon`` (pixels at 512 px, scaled to the canvas), every polygon edge a
 straight cubic segment; with ``outline: curves``, fitted by cubics within
@@ -92,15 +95,20 @@ class DouglasPeuckerInit(Stage):
     LIBRARIES = ("numpy", "opencv-contrib-python-headless", "scipy")
 
     def __init__(self, num_paths: int, structure_fraction: float = 0.5, epsilon: float = 5.0, bridge_width: float = 3.0,
-                 outline: str = "polygon", fit_tolerance: float = 1.0, complete_hidden: bool = False):
+                 outline: str = "polygon", fit_tolerance: float = 1.0, complete_hidden: bool = False,
+                 structure_fraction_flat: float | None = None):
         check_outline(outline, fit_tolerance, "init_paths")
         self.complete_hidden = bool(complete_hidden)
         self.outline, self.fit_tolerance = outline, float(fit_tolerance)
-        if not 0 < structure_fraction <= 1:
-            raise UserError(f"init_paths.structure_fraction must be in (0, 1], got {structure_fraction!r}")
+        for name, fraction in (("structure_fraction", structure_fraction), ("structure_fraction_flat", structure_fraction_flat)):
+            if fraction is not None and not 0 < fraction <= 1:
+                raise UserError(f"init_paths.{name} must be in (0, 1], got {fraction!r}")
+        if structure_fraction is None:
+            raise UserError("init_paths.structure_fraction must be a number in (0, 1], got null")
         if epsilon <= 0 or bridge_width <= 0:
             raise UserError("init_paths.epsilon and bridge_width must be > 0 (pixels at 512 px)")
         self.budget = max(1, int(structure_fraction * num_paths))
+        self.budget_flat = None if structure_fraction_flat is None else max(1, int(structure_fraction_flat * num_paths))
         self.epsilon, self.bridge_width = float(epsilon), float(bridge_width)
 
     def run(self, layers: dict, image: dict) -> dict:
@@ -111,7 +119,12 @@ class DouglasPeuckerInit(Stage):
         scale = length_scale(picture)
         masks = load_masks(layers)
         height, width = masks.shape[1:]
-        indices, layer_of = select_structure(layers, self.budget)
+        budget = self.budget
+        if self.budget_flat is not None:
+            from stages.segment import is_flat
+
+            budget = self.budget_flat if is_flat(picture) else self.budget
+        indices, layer_of = select_structure(layers, budget)
         chosen = masks[indices]
         if self.complete_hidden:
             chosen = complete_hidden(chosen)

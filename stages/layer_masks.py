@@ -23,6 +23,9 @@ With ``plain_background`` (an RGB tolerance; null = off), masks lying at least
 ``background_share`` inside the image's plain background (``stages.images.plain_background``:
 the border's colour, connected to the border) are left out, and the others lose what they
 cover of it: the background path draws it, and it is not drawn again in front of the objects.
+A mask that this cut leaves under ``min_area`` (px at 512, scaled: the segmenter's own
+threshold) is left out as the segmenter leaves out smaller pieces: the rest of a shape's
+anti-aliased rim, a few pixels that would take a structure path from the budget.
 
 All placed masks are kept here; ``select_structure`` (used by the path initialisation)
 applies the structure budget, so that a sweep over ``num_paths`` reuses this stage.
@@ -37,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import Stage, UserError
+from stages.images import length_scale
 from stages.masks import BoxedMask, pack
 from stages.segment import is_flat, load_masks
 
@@ -58,11 +62,14 @@ class LayerMasks(Stage):
 
     def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5,
                  plain_background: float | None = None, background_share: float = 0.8,
-                 same_colour: float | None = None):
+                 same_colour: float | None = None, min_area: float = 0.0):
         for name, value in (("plain_background", plain_background), ("same_colour", same_colour)):
             if value is not None and value <= 0:
                 raise UserError(f"layer_masks.{name} must be > 0 (an RGB distance) or null, got {value!r}")
         self.same_colour = None if same_colour is None else float(same_colour)
+        if min_area < 0:
+            raise UserError(f"layer_masks.min_area must be >= 0 (px at 512), got {min_area!r}")
+        self.min_area = float(min_area)
         self.plain_background = None if plain_background is None else float(plain_background)
         for name, value in (("duplicate_iou", duplicate_iou), ("swallow_fraction", swallow_fraction),
                             ("inside_fraction", inside_fraction), ("background_share", background_share)):
@@ -139,6 +146,7 @@ class LayerMasks(Stage):
             from stages.images import plain_background
 
             plain = plain_background(image["image"], self.plain_background)
+        least = self.min_area * length_scale(plain) ** 2
         background = BoxedMask.of(np.ones((height, width), bool))
         layers: list[list[BoxedMask]] = [[background]]
         members: list[list[int]] = [[-1]]
@@ -156,7 +164,7 @@ class LayerMasks(Stage):
                 mask = mask & ~plain
                 stack[index] = mask
             candidate = BoxedMask.of(mask)
-            if candidate.area == 0:
+            if candidate.area == 0 or (on_background and candidate.area < least):
                 continue
             layer, container = self.place(candidate, layers)
             if layer is None:

@@ -141,6 +141,27 @@ def test_layering_leaves_the_background_to_the_background_path():
     assert np.array_equal(kept[1], spilled & ~white) and (kept[1] & face).sum() == (spilled & face).sum()
 
 
+def test_what_the_background_cut_leaves_under_min_area_is_left_out():
+    # A rim just outside the face (the anti-aliased edge a fine level keeps) mostly lies on
+    # the plain background; the few pixels the cut leaves of it are not a shape.
+    image = face_image()
+    white = plain_background(image, 0.1)
+    rim = disc(50, 50, 38) & ~disc(50, 50, 35)
+    left = int((rim & ~white).sum())
+    assert 0 < left < 0.8 * rim.sum()  # the cut happens, the 80 % rule alone keeps it
+    segmented = {"masks": pack(rim[None]), "mask_level": np.zeros(1, np.int64), "canvas": [SIZE, SIZE]}
+    scale = (SIZE / 512) ** 2
+    kept = load_masks(LayerMasks(plain_background=0.1, min_area=(left + 1) / scale).run(masks=segmented, image={"image": image}))
+    assert len(kept) == 1  # the full canvas alone
+    kept = load_masks(LayerMasks(plain_background=0.1, min_area=left / scale).run(masks=segmented, image={"image": image}))
+    assert len(kept) == 2 and kept[1].sum() == left
+    # A mask the background does not touch keeps any size.
+    eye = disc(40, 36, 5)
+    segmented = {"masks": pack(eye[None]), "mask_level": np.zeros(1, np.int64), "canvas": [SIZE, SIZE]}
+    kept = load_masks(LayerMasks(plain_background=0.1, min_area=10 * eye.sum() / scale).run(masks=segmented, image={"image": image}))
+    assert len(kept) == 2
+
+
 def test_background_path_takes_the_plain_background_colour():
     # A purple object covers most of a white canvas; the background path shows only at
     # a thin margin behind a second full-size path, so the visible rule would pick purple.

@@ -193,6 +193,20 @@ def test_init_stage_colours_paths_by_the_mean_under_their_mask():
     assert torch.allclose(scene.paths[1].fill, torch.tensor([0.2, 0.4, 0.6, 1.0]), atol=1e-6)
 
 
+def test_flat_artwork_takes_the_flat_structure_budget():
+    discs = [disc(10 + 20 * (i // 3), 10 + 20 * (i % 3), 4 + i % 3) for i in range(9)]
+    out = LayerMasks().run(masks=segmented(discs))
+    flat = np.ones((SIZE, SIZE, 3), np.float32)
+    for i, mask in enumerate(discs):
+        flat[mask] = (0.1 * i, 0.5, 0.9 - 0.1 * i)
+    photo = np.random.default_rng(0).random((SIZE, SIZE, 3)).astype(np.float32)
+    init = DouglasPeuckerInit(num_paths=40, structure_fraction=0.1, structure_fraction_flat=0.2)
+    assert len(init.run(layers=out, image={"image": flat})["scene_layers"]) == 8   # 0.2 x 40
+    assert len(init.run(layers=out, image={"image": photo})["scene_layers"]) == 4  # 0.1 x 40
+    plain = DouglasPeuckerInit(num_paths=40, structure_fraction=0.1)
+    assert len(plain.run(layers=out, image={"image": flat})["scene_layers"]) == 4
+
+
 # -- structure optimisation ---------------------------------------------------------------
 def synthetic():
     image = np.full((SIZE, SIZE, 3), 0.95, np.float32)
