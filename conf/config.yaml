@@ -61,6 +61,7 @@ structure:
   overlap_theta: 0.698      # 178/255: darker than one path at overlap_alpha over white
   overlap_alpha: 0.3
   composite_weight: 0.02    # MSE of the full composite against the input
+  max_size: 512             # px: a larger canvas is optimised shrunk to this long side (null = at full size); refit fits the edges at full size
   colour_low: 0.2           # random mask colours are uniform in [colour_low, 1]
   seed: ${seed}
   device: ${device}

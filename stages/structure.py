@@ -12,7 +12,11 @@ where overlap_j draws the layer's paths in black at ``overlap_alpha`` over white
 pixel under two or more paths falls below theta. ``overlap_weight`` is given for a
 512 x 512 pixel sum and scaled to the canvas area. Adam on points (``lr_points``) and
 real colours (``lr_colours``). ``iterations=0`` and ``overlap_weight=0`` are the paper's
-ablations. Output: the optimised scene plus the paths' IoU with their masks before and after.
+ablations. A canvas larger than ``max_size`` (long side, px; not in the paper, which works at
+512) is optimised shrunk to that size, its masks and target averaged down, and the points
+scaled back: the shapes are fitted as well there, at a quarter of the cost per halving, and
+the refit stage fits their edges to the input at full size. Output: the optimised scene
+plus the paths' IoU with their masks before and after.
 """
 from __future__ import annotations
 
@@ -44,16 +48,33 @@ def path_ious(scene: Scene, masks: np.ndarray) -> np.ndarray:
     return inter / np.maximum(union, 1)
 
 
+def shrink(masks: np.ndarray, picture: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """``masks`` (bool (M, H, W)) and ``picture`` ((H, W, 3) in [0, 1]) averaged down to a
+    long side of ``size`` px, the aspect ratio kept; a pixel is in a mask where the mask
+    covers at least half of it."""
+    import cv2
+
+    height, width = masks.shape[1:]
+    factor = size / max(height, width)
+    shape = (max(1, round(width * factor)), max(1, round(height * factor)))
+    small = np.stack([cv2.resize(m.astype(np.float32), shape, interpolation=cv2.INTER_AREA) >= 0.5 for m in masks]) \
+        if len(masks) else np.zeros((0, shape[1], shape[0]), bool)
+    return small, cv2.resize(np.asarray(picture, np.float32), shape, interpolation=cv2.INTER_AREA)
+
+
 class StructureOptimizer(Stage):
     VERSION = 1
-    LIBRARIES = ("torch",)
+    LIBRARIES = ("torch", "opencv-contrib-python-headless")
 
     def __init__(self, iterations: int = 50, lr_points: float = 1.0, lr_colours: float = 0.01,
                  betas=(0.9, 0.9), eps: float = 1e-6, overlap_weight: float = 2e-7, overlap_theta: float = 178 / 255,
                  overlap_alpha: float = 0.3, composite_weight: float = 0.02, colour_low: float = 0.2,
-                 seed: int = 0, device: str = "cpu"):
+                 seed: int = 0, device: str = "cpu", max_size: int | None = None):
         if iterations < 0 or overlap_weight < 0 or composite_weight < 0:
             raise UserError("structure.iterations, overlap_weight and composite_weight must be >= 0")
+        if max_size is not None and max_size < 16:
+            raise UserError(f"structure.max_size must be at least 16 (px) or null, got {max_size!r}")
+        self.max_size = None if max_size is None else int(max_size)
         self.iterations, self.lr_points, self.lr_colours = int(iterations), float(lr_points), float(lr_colours)
         self.betas, self.eps = tuple(betas), float(eps)
         self.overlap_weight, self.overlap_theta, self.overlap_alpha = float(overlap_weight), float(overlap_theta), float(overlap_alpha)
@@ -76,8 +97,16 @@ class StructureOptimizer(Stage):
         # front); otherwise each path's mask is the layered mask it was traced from.
         masks = load_masks(arrays) if "masks" in arrays else load_masks(layers)[[p.id for p in scene.paths]]
         before = path_ious(scene, masks)
-        target = torch.as_tensor(image["image"], device=device)
+        picture, full_masks = image["image"], masks
+        full_height, full_width = masks.shape[1:]
+        if self.max_size is not None and max(full_height, full_width) > self.max_size:
+            masks, picture = shrink(masks, picture, self.max_size)
+        target = torch.as_tensor(picture, device=device)
         height, width = masks.shape[1:]
+        # x and y scales from the full canvas to the one optimised on
+        to_small = torch.tensor([width / full_width, height / full_height], device=device)
+        for path in scene.paths:
+            path.points = path.points * to_small
         layer_of = [p.layer for p in scene.paths]
         layer_ids = sorted(set(layer_of))
         generator = torch.Generator().manual_seed(self.seed)
@@ -119,8 +148,8 @@ class StructureOptimizer(Stage):
             losses.append(loss.item())
         with torch.no_grad():
             for path, p, f in zip(scene.paths, points, fills):
-                path.points, path.fill = p.detach(), f.detach()
-        after = path_ious(scene, masks)
+                path.points, path.fill = p.detach() / to_small, f.detach()
+        after = path_ious(scene, full_masks)
         return {**scene.to_arrays(), "iou_before": before.astype(np.float32), "iou_after": after.astype(np.float32),
                 "losses": [round(v, 6) for v in losses]}
 

@@ -247,6 +247,18 @@ def test_overlap_loss_reduces_overlap_within_a_layer():
     assert overlap(2e-5) < overlap(0.0)
 
 
+def test_a_canvas_above_max_size_is_optimised_shrunk_and_scaled_back():
+    image, layers = synthetic()
+    init = DouglasPeuckerInit(num_paths=10, epsilon=60.0).run(layers=layers, image={"image": image})
+    full = StructureOptimizer(iterations=40).run(scene=init, layers=layers, image={"image": image})
+    shrunk = StructureOptimizer(iterations=40, max_size=SIZE // 2).run(scene=init, layers=layers, image={"image": image})
+    # The points come back in full-canvas pixels: the paths fit the full-size masks as well.
+    assert shrunk["iou_after"][1:].mean() > shrunk["iou_before"][1:].mean() + 0.02
+    assert abs(shrunk["iou_after"][1:].mean() - full["iou_after"][1:].mean()) < 0.05
+    same = StructureOptimizer(iterations=40, max_size=SIZE).run(scene=init, layers=layers, image={"image": image})
+    np.testing.assert_array_equal(same["scene_points"], full["scene_points"])  # not above: untouched
+
+
 def test_structure_without_iterations_keeps_the_init():
     image, layers = synthetic()
     init = DouglasPeuckerInit(num_paths=10).run(layers=layers, image={"image": image})
