@@ -102,12 +102,9 @@ class DominantColour(ColourFit):
         from vector.raster import scene_masks
 
         drawn = scene_masks(scene)
-        min_visible = self.min_visible
-        if self.flat_min_visible is not None:
-            from stages.segment import is_flat
+        from stages.segment import flat_or
 
-            if is_flat(image):
-                min_visible = self.flat_min_visible
+        min_visible = flat_or(image, self.min_visible, self.flat_min_visible)
         plain = np.zeros(drawn.shape[1:], bool)
         if self.plain_background is not None:
             from stages.images import plain_background

@@ -24,7 +24,7 @@ import numpy as np
 from pipeline import Stage, UserError
 from stages.images import length_scale
 from stages.layer_masks import select_structure
-from stages.segment import load_masks
+from stages.segment import flat_or, load_masks
 
 # torch and the vector core are imported where they are used: a fully cached run never needs them.
 if TYPE_CHECKING:
@@ -119,12 +119,7 @@ class DouglasPeuckerInit(Stage):
         scale = length_scale(picture)
         masks = load_masks(layers)
         height, width = masks.shape[1:]
-        budget = self.budget
-        if self.budget_flat is not None:
-            from stages.segment import is_flat
-
-            budget = self.budget_flat if is_flat(picture) else self.budget
-        indices, layer_of = select_structure(layers, budget)
+        indices, layer_of = select_structure(layers, flat_or(picture, self.budget, self.budget_flat))
         chosen = masks[indices]
         if self.complete_hidden:
             chosen = complete_hidden(chosen)

@@ -285,6 +285,12 @@ def is_flat(image: np.ndarray, min_area: float = 100.0, share: float = 0.5, labe
     return _FLAT[key]
 
 
+def flat_or(image: np.ndarray, value, flat_value):
+    """``flat_value`` where it is given (not None) and ``image`` is flat artwork
+    (``is_flat``), else ``value``: how the stages' ``*_flat`` settings take effect."""
+    return flat_value if flat_value is not None and is_flat(image) else value
+
+
 class FlatSegmenter(Segmenter):
     """Regions of one flat colour: every 8-connected piece of pixels of exactly the same
     colour (in 8-bit steps) is a mask. Made for levels painted region by region
