@@ -39,7 +39,9 @@ texture to cross.
 ``final_cleanup`` (not in the paper): the last round's paths are judged by the same
 removal rule too (no merging, no more steps): ``plain``, those lying mostly (half their
 pixels) on the input's plain background, slivers of its colour that mend anti-aliased
-edges and would be background drawn again in front of the objects; ``all``, every path, so
+edges and would be background drawn again in front of the objects, and there every path
+of the background's colour goes, visible or not: a patch over another path's overshoot,
+which a designer would only have to delete (the overshoot, a few pixels, shows); ``all``, every path, so
 an image that is done before the budget keeps no nearly invisible slivers (flat artwork
 keeps about a quarter of its paths, at some fidelity); ``none``, the paper.
 
@@ -386,6 +388,22 @@ class VisualRefinement(Stage):
         on_plain = (masks & self._plain).reshape(len(masks), -1).sum(1)
         return {k for k in range(len(scene)) if areas[k] and on_plain[k] >= 0.5 * areas[k]}
 
+    def background_patches(self, scene: Scene) -> set[int]:
+        """Indices of the visual paths of the plain background's colour (within
+        ``plain_background``, RGB distance) lying mostly on it: patches that hide another
+        path's overshoot by drawing the background again."""
+        if self._plain is None:
+            return set()
+        near = {k for k, p in enumerate(scene.paths) if not p.frozen and np.linalg.norm(
+            p.fill[:3].detach().cpu().numpy() - self._plain_colour) <= self.plain_background}
+        return near & self.mostly_on_plain_background(scene) if near else set()
+
+    @staticmethod
+    def drop(scene: Scene, indices: set[int]) -> int:
+        """Remove the paths at ``indices``; return how many."""
+        scene.paths = [p for k, p in enumerate(scene.paths) if k not in indices]
+        return len(indices)
+
     def remove_invisible(self, scene: Scene, among: set[int] | None = None) -> int:
         """Drop visual paths (of the indices ``among``, None = all) whose absence changes the
         render by <= the threshold."""
@@ -407,8 +425,7 @@ class VisualRefinement(Stage):
                 kept = cov.only([j not in removed for j in range(len(scene))])
                 if removal_change(kept, fills, self._bg, k) <= threshold:
                     removed.add(k)
-        scene.paths = [p for k, p in enumerate(scene.paths) if k not in removed]
-        return len(removed)
+        return self.drop(scene, removed)
 
     def merge_similar(self, scene: Scene) -> int:
         """Merge overlapping visual-layer paths of near-equal fill; return how many merges."""
@@ -496,6 +513,7 @@ class VisualRefinement(Stage):
 
             plain = plain_background(picture, self.plain_background)
             self._plain = plain if plain.any() else None
+            self._plain_colour = picture[plain].mean(0) if plain.any() else None
         # The error is taken against the quantised input where the colour stage made one.
         quantised = scene.get("quantised", picture)
         scene = Scene.from_arrays(scene, device=device)
@@ -536,7 +554,10 @@ class VisualRefinement(Stage):
             elif last and self.final_cleanup == "all":
                 removed = self.remove_invisible(scene)
             elif last and self.final_cleanup == "plain" and self._plain is not None:
-                removed = self.remove_invisible(scene, self.mostly_on_plain_background(scene))
+                # No fidelity steps follow: a patch dropped here leaves a few pixels of
+                # overshoot, which further steps would only cover with a new patch.
+                removed = self.drop(scene, self.background_patches(scene))
+                removed += self.remove_invisible(scene, self.mostly_on_plain_background(scene))
             kept = len(scene) - len(before)
             idle = blocks is None and not last and added > 0 and kept < self.skip_after_idle * added
             history.append({"round": round_index, "added": added, "removed": removed, "merged": merged,

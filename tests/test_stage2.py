@@ -194,6 +194,36 @@ def test_the_plain_clean_up_judges_only_the_paths_on_the_plain_background():
         VisualRefinement(num_paths=4, final_cleanup="yes")
 
 
+def test_patches_of_the_background_colour_on_it_are_background_patches():
+    scene = Scene(64, 64)
+    scene.append(square(-1, -1, 66), (1.0, 1.0, 1.0, 1.0), layer=0, frozen=True)         # background
+    scene.append(square(20, 20, 20), (0.8, 0.1, 0.1, 1.0), layer=1, frozen=True)         # an object
+    scene.append(square(38, 24, 6), (0.97, 0.97, 0.97, 1.0), layer=2, role="visual")     # white, mostly on the background
+    scene.append(square(25, 25, 6), (1.0, 1.0, 1.0, 1.0), layer=2, role="visual")        # white, on the object: its own part
+    scene.append(square(46, 46, 6), (0.2, 0.3, 0.9, 1.0), layer=2, role="visual")        # blue, on the background
+    stage = refinement(plain_background=0.1)
+    stage._plain = np.ones((64, 64), bool)
+    stage._plain[20:40, 20:40] = False
+    stage._plain_colour = np.ones(3)
+    assert stage.background_patches(scene) == {2}
+    stage._plain = None
+    assert stage.background_patches(scene) == set()
+
+
+@pytest.mark.parametrize("final", ["plain", "none"])
+def test_the_plain_clean_up_drops_a_visible_patch_of_the_background(final):
+    picture = np.ones((64, 64, 3), np.float32)
+    picture[20:40, 20:40] = (0.8, 0.1, 0.1)
+    scene = Scene(64, 64)
+    scene.append(square(-1, -1, 66), (1.0, 1.0, 1.0, 1.0), layer=0, frozen=True)
+    scene.append(square(20, 20, 22), (0.8, 0.1, 0.1, 1.0), layer=1, frozen=True)   # 2 px past the object
+    scene.append(square(40, 22, 3), (1.0, 1.0, 1.0, 1.0), layer=2, role="visual")  # hides part of that overshoot
+    stage = VisualRefinement(num_paths=3, rounds=1, iterations=0, cleanup_iterations=0, plain_background=0.1,
+                             final_cleanup=final)
+    out = Scene.from_arrays(stage.run(scene=scene.to_arrays(), image={"image": picture}))
+    assert [p.role for p in out.paths].count("visual") == (0 if final == "plain" else 1)
+
+
 def test_merging_joins_overlapping_paths_of_one_colour():
     scene = simple_scene()
     scene.append(square(10, 10, 20), (0.2, 0.5, 0.8, 1.0), layer=1, role="visual")
