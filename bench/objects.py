@@ -3,6 +3,7 @@
     python bench/objects.py                          # 256 px, 128 paths: layered, LIVE, VTracer
     python bench/objects.py --methods layered -- init_paths.structure_fraction=0.5
     python bench/objects.py --paths 64 128 256 --methods layered   # does a larger budget help?
+    python bench/objects.py --methods layered --data DIR          # a held-out set: DIR/*.png with .svg sources
 
 For each image and method it runs the method with ``evaluation/segmenter=svg`` (the image's
 own SVG objects) and prints one row per run and the means per method: MSE, VeC against the
@@ -31,8 +32,9 @@ FIGURES = ["mse", "vec", "edit_iou", "select_iou", "select_precision", "lod_mse_
            "background_repaints", "num_paths"]
 
 
-def vector_images() -> list[str]:
-    return sorted(p.stem for p in (REPO / "data").glob("*.png") if p.with_suffix(".svg").is_file())
+def vector_images(folder: Path) -> list[str]:
+    """The names of the PNG images in ``folder`` with their SVG source beside them."""
+    return sorted(p.stem for p in folder.glob("*.png") if p.with_suffix(".svg").is_file())
 
 
 def mean(values) -> float | None:
@@ -52,19 +54,24 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("overrides", nargs="*", help="config overrides for the layered method, key=value")
     parser.add_argument("--out", default="/tmp/layervec-objects", help="parent of the run folders")
-    parser.add_argument("--images", nargs="*", default=None, help="default: every data/*.png with an .svg beside it")
+    parser.add_argument("--data", type=Path, default=REPO / "data", help="folder of PNG images with SVG sources beside them")
+    parser.add_argument("--images", nargs="*", default=None, help="default: every PNG of --data with an .svg beside it")
     parser.add_argument("--methods", nargs="*", default=["layered", "live", "vtracer", "vtracer_compact"], choices=list(METHODS))
     parser.add_argument("--paths", nargs="*", type=int, default=[128])
     parser.add_argument("--size", type=int, default=256)
     args = parser.parse_args()
     from layervec.api import compose
     from layervec.app import execute
-    images = args.images or vector_images()
+    folder = args.data.expanduser().absolute()
+    images = args.images or vector_images(folder)
+    if not images:
+        print(f"error: no PNG image with an SVG source beside it in {folder}", file=sys.stderr)
+        sys.exit(2)
     results: dict[tuple, dict] = {}
     for method in args.methods:
         for paths in args.paths:
             for name in images:
-                overrides = [f"input={REPO / 'data' / (name + '.png')}", f"canvas.size={args.size}", f"num_paths={paths}",
+                overrides = [f"input={folder / (name + '.png')}", f"canvas.size={args.size}", f"num_paths={paths}",
                              "evaluation/segmenter=svg", *METHODS[method]]
                 if method == "layered":
                     overrides += args.overrides
