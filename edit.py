@@ -54,7 +54,7 @@ def _load(path: Path):
 
 
 def _object(scene, args, rule):
-    from vector.edit import object_at, select_object
+    from vector.edit import object_at, same_fill, select_object
     from vector.raster import scene_masks
 
     masks = scene_masks(scene, rule)
@@ -62,16 +62,17 @@ def _object(scene, args, rule):
         index = next((k for k, p in enumerate(scene.paths) if p.id == args.id), None)
         if index is None:
             raise EditError(f"no path has id {args.id}")
-        return select_object(scene, index, masks=masks, nested=args.nested)
-    if args.at is None:
+        chosen = select_object(scene, index, masks=masks, nested=args.nested)
+    elif args.at is None:
         raise EditError("give --at X,Y or --id N")
-    try:
-        chosen = object_at(scene, *args.at, masks=masks, nested=args.nested)
-    except ValueError as error:
-        raise EditError(str(error)) from None
-    if not chosen:
-        raise EditError(f"no path covers the point {args.at[0]:g},{args.at[1]:g}")
-    return chosen
+    else:
+        try:
+            chosen = object_at(scene, *args.at, masks=masks, nested=args.nested)
+        except ValueError as error:
+            raise EditError(str(error)) from None
+        if not chosen:
+            raise EditError(f"no path covers the point {args.at[0]:g},{args.at[1]:g}")
+    return same_fill(scene, chosen, masks=masks, nested=args.nested) if args.same_fill else chosen
 
 
 def _write(scene, background, rule, out: Path) -> None:
@@ -91,6 +92,8 @@ def main(argv=None) -> int:
         command.add_argument("--at", type=_point, help="X,Y in pixels")
         command.add_argument("--id", type=int, help="the id of the anchor path (path-<id> in the SVG)")
         command.add_argument("--nested", action="store_true", help="take in the objects nested in it (a face's eyes)")
+        command.add_argument("--same-fill", action="store_true",
+                             help="take in the objects of every structure path of its colour (both ears, all spots)")
         if name == "recolor":
             command.add_argument("--hue", type=float, required=True, help="degrees to rotate the hue by (OKLCh)")
             command.add_argument("--saturation", type=float, default=1.0, help="chroma factor (1 = unchanged)")

@@ -12,8 +12,8 @@ import torch
 
 from conftest import FAST, REPO, run_pipeline
 from shapes import disc, square
-from vector.edit import (first_layers, first_paths, object_at, oklch_to_srgb, path_at, recolour, select_object,
-                         srgb_to_oklch)
+from vector.edit import (first_layers, first_paths, object_at, oklch_to_srgb, path_at, recolour, same_fill,
+                         select_object, srgb_to_oklch)
 from vector.raster import render_layers, render_scene, scene_masks
 from vector.scene import Scene
 from vector.svg import from_svg, to_svg
@@ -84,6 +84,32 @@ def test_oklch_round_trip():
     np.testing.assert_allclose(oklch_to_srgb(srgb_to_oklch(colours)), colours, atol=1e-6)
 
 
+def ears_scene() -> Scene:
+    """Background; a head (1); two ears of one colour (2, 3), each with a detail (5, 6), and
+    a nose of another colour (4)."""
+    scene = Scene(64, 64)
+    scene.append(square(-1, -1, 66), (0.95, 0.95, 0.9, 1), layer=0)
+    scene.append(disc(32, 36, 18), (0.8, 0.6, 0.4, 1), layer=1)                    # 1: head
+    scene.append(disc(12, 12, 8), (0.4, 0.2, 0.1, 1), layer=1)                     # 2: left ear
+    scene.append(disc(52, 12, 8), (0.42, 0.21, 0.1, 1), layer=1)                   # 3: right ear
+    scene.append(disc(32, 40, 4), (0.1, 0.1, 0.1, 1), layer=2)                     # 4: nose
+    scene.append(disc(12, 12, 3), (0.6, 0.3, 0.2, 1), layer=2, role="visual")      # 5: in the left ear
+    scene.append(disc(52, 12, 3), (0.6, 0.3, 0.2, 1), layer=2, role="visual")      # 6: in the right ear
+    scene.append(square(16, 16, 10), (0.41, 0.2, 0.1, 1), layer=3, role="visual")  # 7: of their colour, across an ear's edge
+    return scene
+
+
+def test_same_fill_takes_in_every_object_of_the_anchors_colour():
+    scene = ears_scene()
+    masks = scene_masks(scene)
+    left = object_at(scene, 7.5, 12.5, masks=masks)
+    assert left == [2, 5]
+    assert same_fill(scene, left, masks=masks) == [2, 3, 5, 6]  # not the head, the nose or a detail of that colour
+    assert same_fill(scene, object_at(scene, 32.5, 40.5, masks=masks), masks=masks) == [4]  # the only one of its colour
+    detail = object_at(scene, 17.5, 17.5, masks=masks)  # where the ear shows the detail that is not its own
+    assert detail == [7] and same_fill(scene, detail, masks=masks) == detail
+
+
 def test_recolour_shifts_the_hue_of_the_selection_only():
     scene = object_scene()
     before = [p.fill.clone() for p in scene.paths]
@@ -136,6 +162,9 @@ def test_cli_select_nested(tmp_path):
     source.write_text(to_svg(face_scene()))
     assert edit("select", source, "--at", "32.5,52.5").stdout.split() == ["1", "3", "5"]
     assert edit("select", source, "--at", "32.5,52.5", "--nested").stdout.split() == ["1", "2", "3", "4", "5"]
+    ears = tmp_path / "ears.svg"
+    ears.write_text(to_svg(ears_scene()))
+    assert edit("select", ears, "--at", "7.5,12.5", "--same-fill").stdout.split() == ["2", "3", "5", "6"]
 
 
 @pytest.mark.parametrize("arguments, needle", [

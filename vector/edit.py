@@ -5,7 +5,9 @@ An *object* is a structure path and the paths in front of it that lie at least `
 a structure path in front, inside it, of another colour (an eye in a face) is an object of
 its own, with the paths inside it. A structure path of the anchor's own colour (within
 ``SAME_COLOUR``) inside it is a piece of it (a body that a finer level cut in two), not a
-nested object. ``nested=True`` keeps the nested objects in (the face with its eyes). Colours are
+nested object. ``nested=True`` keeps the nested objects in (the face with its eyes);
+``same_fill`` adds the objects of every other structure path of the anchor's colour (a
+drawing's two ears or four spots, which its source often draws as one element). Colours are
 shifted in Oklab's polar form (OKLCh: lightness, chroma, hue), where a hue rotation keeps
 each colour's perceived lightness, so texture and shading survive a recolour.
 """
@@ -73,6 +75,23 @@ def select_object(scene: Scene, anchor: int, inside: float = INSIDE, masks: np.n
         else:
             chosen.append(index)
     return chosen
+
+
+def same_fill(scene: Scene, chosen: list[int], inside: float = INSIDE, masks: np.ndarray | None = None,
+              nested: bool = False) -> list[int]:
+    """``chosen`` (an object, anchored at its first index) with the objects of every other
+    structure path of the anchor's colour (within ``SAME_COLOUR``) but the background path,
+    back to front. An object anchored at a detail path is returned as it is."""
+    if not chosen or scene.paths[chosen[0]].role != "structure":
+        return chosen
+    masks = scene_masks(scene) if masks is None else masks
+    colour = scene.paths[chosen[0]].fill[:3]
+    found = set(chosen)
+    for index, path in enumerate(scene.paths[1:], start=1):
+        if index not in found and path.role == "structure" \
+                and float(torch.linalg.vector_norm(path.fill[:3] - colour)) <= SAME_COLOUR:
+            found.update(select_object(scene, index, inside, masks, nested))
+    return sorted(found)
 
 
 # -- colour: sRGB <-> Oklab (Björn Ottosson's published matrices) ----------------------
