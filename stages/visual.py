@@ -41,9 +41,9 @@ removal rule too (no merging, no more steps): ``plain``, those lying mostly (hal
 pixels) on the input's plain background, slivers of its colour that mend anti-aliased
 edges and would be background drawn again in front of the objects, and there every path
 of the background's colour goes, visible or not: a patch over another path's overshoot,
-which a designer would only have to delete (the overshoot, a few pixels, shows); ``all``, every path, so
-an image that is done before the budget keeps no nearly invisible slivers (flat artwork
-keeps about a quarter of its paths, at some fidelity); ``none``, the paper.
+which a designer would only have to delete (the overshoot, a few pixels, shows); ``all``,
+every path, so an image that is done before the budget keeps no nearly invisible slivers
+(flat artwork keeps about a quarter of its paths, at some fidelity); ``none``, the paper.
 
 ``skip_after_idle`` (not in the paper): a middle round whose clean-up kept less than this
 share of the paths it added shows that no error region is left that a path survives on;
@@ -158,6 +158,7 @@ class VisualRefinement(Stage):
         self.plateau_tolerance, self.plateau_window = float(plateau_tolerance), int(plateau_window)
         self.plain_background = None if plain_background is None else float(plain_background)
         self._plain = None  # the input's plain background (H, W) bool, set by run()
+        self._plain_colour = None  # its mean RGB in [0, 1], set with it
         self._flat = False  # whether the input is flat-colour artwork, set by run() where it matters
         check_outline(outline, fit_tolerance, "visual")
         if contain_in not in ("segment", "structure"):
