@@ -87,18 +87,15 @@ def background_repaints(scene, masks: np.ndarray, target: np.ndarray, tolerance:
     the background's colour (RGB distance <= ``tolerance``) with at least half their
     coverage (``masks``, boolean (P, H, W)) on the input's plain background (the border's
     colour connected to the border). None when the input has no plain background."""
-    from stages.images import plain_background
+    from stages.images import draws_background_again, plain_background
 
     plain = plain_background(target, tolerance)
     if not plain.any():
         return None
-    colour = target[plain].mean(0)
-    count = 0
-    for path, mask in zip(scene.paths[1:], masks[1:]):
-        area = mask.sum()
-        if area and np.linalg.norm(path.fill[:3].numpy() - colour) <= tolerance and (mask & plain).sum() >= 0.5 * area:
-            count += 1
-    return count
+    if len(scene) < 2:
+        return 0
+    fills = np.stack([p.fill.numpy() for p in scene.paths[1:]])
+    return int(draws_background_again(fills, masks[1:], plain, target[plain].mean(0), tolerance).sum())
 
 
 def click_point(visible: np.ndarray) -> tuple[float, float] | None:

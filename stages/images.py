@@ -44,3 +44,20 @@ def plain_background(image: np.ndarray, tolerance: float, min_border_share: floa
     labels, _ = ndimage.label(close)
     border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
     return np.isin(labels, border[border > 0])
+
+
+def mostly_inside(masks: np.ndarray, region: np.ndarray) -> np.ndarray:
+    """For boolean masks (P, H, W), which (bool (P,)) are non-empty and have at least half
+    of their pixels in ``region`` (H, W)."""
+    flat = masks.reshape(len(masks), -1)
+    areas = flat.sum(1)
+    return (areas > 0) & ((flat & region.reshape(-1)).sum(1) >= 0.5 * areas)
+
+
+def draws_background_again(fills: np.ndarray, masks: np.ndarray, plain: np.ndarray, colour: np.ndarray,
+                           tolerance: float) -> np.ndarray:
+    """Which paths (``fills`` (P, >= 3), RGB in [0, 1]; boolean coverage ``masks`` (P, H, W))
+    draw the plain background ``plain`` (H, W) again: of its colour ``colour`` (RGB) within
+    ``tolerance`` (RGB distance) and lying mostly on it (``mostly_inside``). Bool (P,)."""
+    near = np.linalg.norm(np.asarray(fills, np.float64)[:, :3] - colour, axis=1) <= tolerance
+    return near & mostly_inside(masks, plain)

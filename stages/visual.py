@@ -61,7 +61,7 @@ from scipy import ndimage
 from tqdm import tqdm
 
 from pipeline import Stage, UserError
-from stages.images import REFERENCE_SIZE, length_scale
+from stages.images import REFERENCE_SIZE, draws_background_again, length_scale, mostly_inside
 from stages.init_paths import check_outline, outline_tolerance, trace_path
 from stages.masks import BoxedMask
 
@@ -384,20 +384,21 @@ class VisualRefinement(Stage):
         """Indices of the paths with at least half their pixels on the input's plain background."""
         from vector.raster import scene_masks
 
-        masks = scene_masks(scene)
-        areas = masks.reshape(len(masks), -1).sum(1)
-        on_plain = (masks & self._plain).reshape(len(masks), -1).sum(1)
-        return {k for k in range(len(scene)) if areas[k] and on_plain[k] >= 0.5 * areas[k]}
+        return set(np.flatnonzero(mostly_inside(scene_masks(scene), self._plain)).tolist())
 
     def background_patches(self, scene: Scene) -> set[int]:
-        """Indices of the visual paths of the plain background's colour (within
-        ``plain_background``, RGB distance) lying mostly on it: patches that hide another
-        path's overshoot by drawing the background again."""
+        """Indices of the visual paths that draw the plain background again
+        (``stages.images.draws_background_again``, within ``plain_background``): patches
+        that hide another path's overshoot."""
+        import torch
+
+        from vector.raster import scene_masks
+
         if self._plain is None:
             return set()
-        near = {k for k, p in enumerate(scene.paths) if not p.frozen and np.linalg.norm(
-            p.fill[:3].detach().cpu().numpy() - self._plain_colour) <= self.plain_background}
-        return near & self.mostly_on_plain_background(scene) if near else set()
+        fills = torch.stack([p.fill for p in scene.paths]).detach().cpu().numpy()
+        again = draws_background_again(fills, scene_masks(scene), self._plain, self._plain_colour, self.plain_background)
+        return {k for k in np.flatnonzero(again).tolist() if not scene.paths[k].frozen}
 
     @staticmethod
     def drop(scene: Scene, indices: set[int]) -> int:
