@@ -25,7 +25,12 @@ the border's colour, connected to the border) are left out, and the others lose 
 cover of it: the background path draws it, and it is not drawn again in front of the objects.
 A mask that this cut leaves under ``min_area`` (px at 512, scaled: the segmenter's own
 threshold) is left out as the segmenter leaves out smaller pieces: the rest of a shape's
-anti-aliased rim, a few pixels that would take a structure path from the budget.
+anti-aliased rim, a few pixels that would take a structure path from the budget. So is one
+that lost at least half its pixels to the cut and is left thinner than ``rim_radius`` (px
+at 512, the radius of the largest disc inside it): the rim of a shape that a coarse level
+drew over the background, a strip along the shape's edge that its own path already draws,
+traced into a structure path that fits it badly (its IoU with the strip is often under
+0.3) and that Stage II cannot move.
 
 All placed masks are kept here; ``select_structure`` (used by the path initialisation)
 applies the structure budget, so that a sweep over ``num_paths`` reuses this stage.
@@ -56,13 +61,20 @@ PIECE_INSIDE = 0.95
 MIN_SHOWN = 0.1
 
 
+def inscribed_radius(mask: np.ndarray) -> float:
+    """The radius in px of the largest disc inside a boolean mask (beyond its edges is outside)."""
+    from scipy import ndimage
+
+    return float(ndimage.distance_transform_edt(np.pad(mask, 1)).max()) if mask.any() else 0.0
+
+
 class LayerMasks(Stage):
-    VERSION = 4
-    LIBRARIES = ("numpy",)
+    VERSION = 5
+    LIBRARIES = ("numpy", "scipy")
 
     def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5,
                  plain_background: float | None = None, background_share: float = 0.8,
-                 same_colour: float | None = None, min_area: float = 0.0):
+                 same_colour: float | None = None, min_area: float = 0.0, rim_radius: float = 0.0):
         for name, value in (("plain_background", plain_background), ("same_colour", same_colour)):
             if value is not None and value <= 0:
                 raise UserError(f"layer_masks.{name} must be > 0 (an RGB distance) or null, got {value!r}")
@@ -70,6 +82,9 @@ class LayerMasks(Stage):
         if min_area < 0:
             raise UserError(f"layer_masks.min_area must be >= 0 (px at 512), got {min_area!r}")
         self.min_area = float(min_area)
+        if rim_radius < 0:
+            raise UserError(f"layer_masks.rim_radius must be >= 0 (px at 512), got {rim_radius!r}")
+        self.rim_radius = float(rim_radius)
         self.plain_background = None if plain_background is None else float(plain_background)
         for name, value in (("duplicate_iou", duplicate_iou), ("swallow_fraction", swallow_fraction),
                             ("inside_fraction", inside_fraction), ("background_share", background_share)):
@@ -147,6 +162,7 @@ class LayerMasks(Stage):
 
             plain = plain_background(image["image"], self.plain_background)
         least = self.min_area * length_scale(plain) ** 2
+        rim = self.rim_radius * length_scale(plain)
         background = BoxedMask.of(np.ones((height, width), bool))
         layers: list[list[BoxedMask]] = [[background]]
         members: list[list[int]] = [[-1]]
@@ -165,6 +181,8 @@ class LayerMasks(Stage):
                 stack[index] = mask
             candidate = BoxedMask.of(mask)
             if candidate.area == 0 or (on_background and candidate.area < least):
+                continue
+            if on_background >= candidate.area and inscribed_radius(candidate.crop) < rim:
                 continue
             layer, container = self.place(candidate, layers)
             if layer is None:

@@ -162,6 +162,31 @@ def test_what_the_background_cut_leaves_under_min_area_is_left_out():
     assert len(kept) == 2
 
 
+def test_a_thin_rim_the_background_cut_leaves_is_left_out():
+    # A coarse level's band around the face's edge: more of it lies on the background than
+    # on the face, and the cut leaves a strip 3 px wide inside the face's own edge.
+    image = face_image()
+    white = plain_background(image, 0.1)
+    band = disc(50, 50, 40) & ~disc(50, 50, 33)
+    assert (band & white).sum() > (band & ~white).sum()
+
+    def kept(mask, rim_radius):
+        segmented = {"masks": pack(mask[None]), "mask_level": np.zeros(1, np.int64), "canvas": [SIZE, SIZE]}
+        return load_masks(LayerMasks(plain_background=0.1, rim_radius=rim_radius).run(masks=segmented, image={"image": image}))
+
+    rim = 12.0  # px at 512: 3 px on this canvas
+    assert len(kept(band, rim)) == 1                     # the full canvas alone
+    assert len(kept(band, 0.0)) == 2                     # off: the strip is a mask
+    assert len(kept(band, 4.0)) == 2                     # a strip wider than the rule
+    # A thin mask the cut took less than half of keeps its place (a whisker over the edge) ...
+    whisker = disc(50, 50, 37) & ~disc(50, 50, 33)
+    assert 0 < (whisker & white).sum() < (whisker & ~white).sum()
+    assert len(kept(whisker, rim)) == 2
+    # ... and so does a wide one the cut took most of (a level that filled the face's surroundings).
+    spilled = disc(50, 50, 56)
+    assert (spilled & white).sum() > (spilled & ~white).sum() and len(kept(spilled, rim)) == 2
+
+
 def test_background_path_takes_the_plain_background_colour():
     # A purple object covers most of a white canvas; the background path shows only at
     # a thin margin behind a second full-size path, so the visible rule would pick purple.
