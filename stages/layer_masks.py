@@ -62,7 +62,9 @@ MIN_SHOWN = 0.1
 
 
 def inscribed_radius(mask: np.ndarray) -> float:
-    """The radius in px of the largest disc inside a boolean mask (beyond its edges is outside)."""
+    """The largest distance in px from a pixel of a boolean mask to the nearest pixel outside it
+    (beyond the array's edges is outside): the radius of the largest disc inside it, plus
+    half a pixel (a strip 3 px wide gives 2)."""
     from scipy import ndimage
 
     return float(ndimage.distance_transform_edt(np.pad(mask, 1)).max()) if mask.any() else 0.0
@@ -182,7 +184,7 @@ class LayerMasks(Stage):
             candidate = BoxedMask.of(mask)
             if candidate.area == 0 or (on_background and candidate.area < least):
                 continue
-            if on_background >= candidate.area and inscribed_radius(candidate.crop) < rim:
+            if rim and on_background >= candidate.area and inscribed_radius(candidate.crop) < rim:
                 continue
             layer, container = self.place(candidate, layers)
             if layer is None:
