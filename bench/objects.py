@@ -63,7 +63,16 @@ def main() -> None:
     from layervec.api import compose
     from layervec.app import execute
     folder = args.data.expanduser().absolute()
-    images = args.images or vector_images(folder)
+    images = vector_images(folder)
+    if args.images:
+        from pipeline_bench import split_images
+
+        images, args.overrides = split_images(args.images, args.overrides, folder)
+        unsourced = [n for n in images if not (folder / f"{n}.svg").is_file()]
+        if unsourced:
+            print(f"error: no SVG source beside {', '.join(unsourced)} in {folder}: its true objects are unknown",
+                  file=sys.stderr)
+            sys.exit(2)
     if not images:
         print(f"error: no PNG image with an SVG source beside it in {folder}", file=sys.stderr)
         sys.exit(2)

@@ -23,6 +23,18 @@ IMAGES = ["astronaut", "chelsea", "coffee", "robot", "butterfly", "icecream", "h
 STAGES = ["load", "simplify", "segment", "layer_masks", "init_paths", "structure", "color", "refit", "visual", "export"]
 
 
+def split_images(images: list[str], overrides: list[str], folder: Path = REPO / "data") -> tuple[list[str], list[str]]:
+    """(image names, config overrides) of a bench's command line. ``--images`` takes every
+    word after it, so a key=value there is an override; a name with no PNG in ``folder``
+    ends the bench with one line and status 2, before anything runs."""
+    names = [n for n in images if "=" not in n]
+    missing = [n for n in names if not (folder / f"{n}.png").is_file()]
+    if missing:
+        print(f"error: no image {', '.join(missing)} in {folder} (names without .png)", file=sys.stderr)
+        sys.exit(2)
+    return names, [*overrides, *(n for n in images if "=" in n)]
+
+
 def timed_run(arguments: list[str], cache: Path) -> tuple[float, float, int]:
     """Run ``run.py`` with ``arguments``; return (wall seconds, peak RSS MB, exit status)."""
     env = dict(os.environ, LAYERVEC_CACHE_DIR=str(cache))
@@ -42,6 +54,7 @@ def main() -> None:
     parser.add_argument("--json", help="also write the rows to this file")
     parser.add_argument("overrides", nargs="*", help="extra config overrides, key=value")
     args = parser.parse_args()
+    args.images, args.overrides = split_images(args.images, args.overrides)
     rows = []
     print("| image | N | " + " | ".join(STAGES) + " | visual steps | ms/step | cold s | cached s | peak MB | MSE | PSNR | SSIM | VeC | paths |")
     print("|" + "---|" * (len(STAGES) + 12))

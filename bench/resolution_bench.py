@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline_bench import IMAGES, REPO  # the same development images
+from pipeline_bench import IMAGES, REPO, split_images  # the same development images
 
 sys.path.insert(0, str(REPO))
 
@@ -45,6 +45,7 @@ def main() -> None:
     parser.add_argument("--json", help="also write the rows to this file")
     parser.add_argument("overrides", nargs="*", help="extra config overrides, key=value")
     args = parser.parse_args()
+    args.images, args.overrides = split_images(args.images, args.overrides)
     small, large = args.sizes
     rows = []
     print(f"| image | MSE {small} px run | MSE {large} px run | ratio | paths {small} | paths {large} |")
