@@ -67,8 +67,9 @@ def main() -> None:
     if args.images:
         from pipeline_bench import split_images
 
-        images, args.overrides = split_images(args.images, args.overrides, folder)
-        unsourced = [n for n in images if not (folder / f"{n}.svg").is_file()]
+        asked, args.overrides = split_images(args.images, args.overrides, folder)
+        unsourced = [n for n in asked if n not in images]
+        images = asked
         if unsourced:
             print(f"error: no SVG source beside {', '.join(unsourced)} in {folder}: its true objects are unknown",
                   file=sys.stderr)
