@@ -44,7 +44,9 @@ def test_independent_renderer_agrees_and_points_round_trip():
     scene = random_scene(50, 256, seed=3)
     svg = to_svg(scene, background=(1.0, 1.0, 1.0))
     ours = render_scene(scene).detach().numpy()
-    assert psnr(rasterize_with_resvg(svg, 256, 256), ours) >= 35.0
+    # Edges anti-aliased as a viewer does: a prefilter 1 px wide on either side of the
+    # edge (blurrier) scores 38 dB here, 0.8 px 42.5 dB.
+    assert psnr(rasterize_with_resvg(svg, 256, 256), ours) >= 44.0
     back, background, rule = from_svg(svg)
     assert background == (1.0, 1.0, 1.0) and rule == "nonzero"
     assert len(back) == len(scene)

@@ -1,8 +1,8 @@
 """Differentiable rasterizer for closed cubic Bezier paths, in plain PyTorch.
 
 Coverage of a pixel by a path comes from the signed distance ``sd`` of the pixel centre
-to the path's boundary (positive inside, by the fill rule): ``smoothstep((sd + 1) / 2)``,
-a prefilter one pixel wide on either side of the edge. Paths are composited back to front
+to the path's boundary (positive inside, by the fill rule): ``smoothstep((sd + r) / 2r)``,
+a prefilter ``r = FILTER_RADIUS`` px wide on either side of the edge. Paths are composited back to front
 with the 'over' rule. Gradients reach control points (through the distances of the
 pixels in the anti-aliasing band) and fills (through compositing).
 
@@ -13,8 +13,8 @@ How it stays fast on a CPU:
 - the winding number comes from edge crossings per pixel row (scatter-added into the
   buffer) and one cumulative sum: every row's crossings sum to zero for a closed path, so
   a single cumsum over the whole flat buffer gives every box's winding at once;
-- the nearest edge is searched without autograd, only over the pixels within 1 px of each
-  edge's box (one reduction of a packed distance-and-candidate key), and the distance is
+- the nearest edge is searched without autograd, only over the pixels within the
+  prefilter's reach of each edge's box (one reduction of a packed distance-and-candidate key), and the distance is
   then recomputed for band pixels only, by an autograd function with its gradient written
   out (the gradient of a min is that of its argmin);
 - compositing is an autograd function of its own that walks the paths' boxes and uses the
@@ -36,6 +36,13 @@ _NO_KEY = torch.iinfo(torch.long).max  # no candidate within 1 px
 # 110 small paths 5.8 -> 1.7 ms forward and back; 112 photo paths of 1400 px each 9.6 ms
 # path by path, 14.6 ms by level).
 LEVEL_AREA = 256
+# Half the width (px) of the anti-aliasing prefilter. What a user sees is the SVG drawn by
+# a viewer, whose anti-aliasing is about one pixel's area: at 0.6 this rasterizer's renders
+# come closest to resvg's (46 dB PSNR on random stars, against 38 dB at 1 px and 43 dB at
+# 0.5). An optimisation under a wider, blurrier filter leaves edges that a viewer draws
+# sharper and worse: at 1 px the development set's SVGs, drawn by resvg, had 1.4x the MSE
+# they have at 0.6 (flat artwork 1.5x; photos the same).
+FILTER_RADIUS = 0.6
 
 
 @dataclass
@@ -140,7 +147,7 @@ def _enumerate(counts: torch.Tensor):
 
 
 class _Band(torch.autograd.Function):
-    """Coverage of band pixels, smoothstep((sign d + 1) / 2), d the pixel centre's distance
+    """Coverage of band pixels, smoothstep((sign d + r) / 2r) with r = ``FILTER_RADIUS``, d the pixel centre's distance
     to its edge from vertex ``first`` to vertex ``second`` (indices into ``vertices`` (E, 2)).
 
     The gradient is written out: with t the clamped foot of the pixel on the edge and n the
@@ -156,7 +163,7 @@ class _Band(torch.autograd.Function):
         t = torch.addcmul(wx * ex, wy, ey).div_(torch.addcmul(ex * ex, ey, ey).clamp_min_(1e-12)).clamp_(0.0, 1.0)
         qx, qy = wx.addcmul_(t, ex, value=-1.0), wy.addcmul_(t, ey, value=-1.0)
         d = torch.addcmul(qx * qx, qy, qy).add_(1e-12).sqrt_()
-        s = (sign * d).add_(1.0).mul_(0.5).clamp_(0.0, 1.0)
+        s = (sign * d).add_(FILTER_RADIUS).mul_(0.5 / FILTER_RADIUS).clamp_(0.0, 1.0)
         ctx.save_for_backward(first, second, t, qx.div_(d), qy.div_(d), s, sign)
         ctx.vertices = vertices.shape
         return s * s * (3.0 - 2.0 * s)
@@ -164,8 +171,8 @@ class _Band(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad):
         first, second, t, nx, ny, s, sign = ctx.saved_tensors
-        # d smooth / d d = 6 s (1 - s) sign / 2, which is 0 where s is clamped.
-        g = grad * s * (1.0 - s) * sign * -3.0
+        # d smooth / d d = 6 s (1 - s) sign / 2r, which is 0 where s is clamped.
+        g = grad * s * (1.0 - s) * sign * (-3.0 / FILTER_RADIUS)
         n = torch.stack([nx, ny], 1) * g[:, None]
         out = n.new_zeros(ctx.vertices)
         out.index_add_(0, first, n * (1.0 - t)[:, None])
@@ -196,14 +203,15 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
         v = vertices.detach()
         ax, ay = v[:, 0], v[:, 1]
         bx, by = v.index_select(0, following).unbind(1)
-        # Boxes: the path's extent plus the 1 px band, clipped to the canvas.
+        # Boxes: the path's extent plus the prefilter's band, clipped to the canvas.
         big = torch.finfo(v.dtype).max
         lo = torch.full((num_paths, 2), big, dtype=v.dtype, device=device).scatter_reduce(0, path_of_vertex[:, None].expand(-1, 2), v, "amin")
         hi = torch.full((num_paths, 2), -big, dtype=v.dtype, device=device).scatter_reduce(0, path_of_vertex[:, None].expand(-1, 2), v, "amax")
-        x0 = torch.floor(lo[:, 0] - 1).clamp(0, width).long()
-        y0 = torch.floor(lo[:, 1] - 1).clamp(0, height).long()
-        x1 = torch.ceil(hi[:, 0] + 1).clamp(0, width).long()
-        y1 = torch.ceil(hi[:, 1] + 1).clamp(0, height).long()
+        reach = FILTER_RADIUS
+        x0 = torch.floor(lo[:, 0] - reach).clamp(0, width).long()
+        y0 = torch.floor(lo[:, 1] - reach).clamp(0, height).long()
+        x1 = torch.ceil(hi[:, 0] + reach).clamp(0, width).long()
+        y1 = torch.ceil(hi[:, 1] + reach).clamp(0, height).long()
         w = (x1 - x0).clamp_min(0)
         h = (y1 - y0).clamp_min(0)
         stride = w + 1
@@ -238,11 +246,12 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
         winding = torch.cumsum(winding[:total], 0, dtype=torch.int32)
         inside = winding != 0 if fill_rule == "nonzero" else (winding % 2) != 0
 
-        # Pixels within 1 px of each edge (by the edge's box), inside the path's box.
-        col_lo = torch.maximum(torch.ceil(torch.minimum(ax, bx) - 1.5).long(), px0)
-        col_hi = torch.minimum(torch.floor(torch.maximum(ax, bx) + 0.5).long(), px0 + pw - 1)
-        row_lo = torch.maximum(torch.ceil(ymin - 1.5).long(), py0)
-        row_hi = torch.minimum(torch.floor(ymax + 0.5).long(), py0 + ph - 1)
+        # Pixels whose centre is within the prefilter's reach of each edge (by the edge's
+        # box), inside the path's box.
+        col_lo = torch.maximum(torch.ceil(torch.minimum(ax, bx) - reach - 0.5).long(), px0)
+        col_hi = torch.minimum(torch.floor(torch.maximum(ax, bx) + reach - 0.5).long(), px0 + pw - 1)
+        row_lo = torch.maximum(torch.ceil(ymin - reach - 0.5).long(), py0)
+        row_hi = torch.minimum(torch.floor(ymax + reach - 0.5).long(), py0 + ph - 1)
         nx = (col_hi - col_lo + 1).clamp_min(0)
         ny = (row_hi - row_lo + 1).clamp_min(0)
         edge, rank = _enumerate(nx * ny)
@@ -265,12 +274,12 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
         dx.addcmul_(t, ex, value=-1.0)
         dy.addcmul_(t, ey, value=-1.0)
         squared = torch.addcmul(dx * dx, dy, dy)
-        # Each pixel's nearest candidate within 1 px, ties to the first, in one reduction:
+        # Each pixel's nearest candidate within reach, ties to the first, in one reduction:
         # the key orders by squared distance (the bits of a non-negative float32 order as
         # integers do), then by candidate.
         count = edge.shape[0]
         key = (squared.float().view(torch.int32).long() << 32) | torch.arange(count, device=device)
-        key.masked_fill_(squared >= 1.0, _NO_KEY)
+        key.masked_fill_(squared >= reach * reach, _NO_KEY)
         best = torch.full((total,), _NO_KEY, dtype=torch.long, device=device).scatter_reduce_(0, flat, key, "amin")
         band = (best != _NO_KEY).nonzero().squeeze(1)
         pick = best.index_select(0, band) & 0xFFFFFFFF
