@@ -27,7 +27,7 @@ from pathlib import Path
 # Figures against true objects (evaluation/segmenter=svg) and of the first paths alone.
 OBJECT_FIGURES = ["edit_iou", "select_iou", "select_precision", "lod_mse_25", "lod_mse_50", "structure_mse",
                   "background_repaints"]
-COLUMNS = ["image", "method", "simplifier", "segmenter", "num_paths", "mse", "psnr", "ssim", "vec", "paths",
+COLUMNS = ["image", "method", "simplifier", "segmenter", "num_paths", "mse", "svg_mse", "psnr", "ssim", "vec", "paths",
            "layers", "seconds", *OBJECT_FIGURES, "setting", "run"]
 COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf"]
 
@@ -66,8 +66,8 @@ def collect(folder: Path) -> list[dict]:
             "simplifier": _short_target(config.get("simplifier")) if metrics.get("method") == "layered" else "-",
             "segmenter": _short_target(config.get("segmenter")) if metrics.get("method") == "layered" else "-",
             "num_paths": config.get("num_paths"),
-            "mse": metrics.get("mse"), "psnr": metrics.get("psnr"), "ssim": metrics.get("ssim"),
-            "vec": metrics.get("vec"), "paths": metrics.get("num_paths"), "layers": metrics.get("num_layers"),
+            "mse": metrics.get("mse"), "svg_mse": metrics.get("svg_mse"), "psnr": metrics.get("psnr"),
+            "ssim": metrics.get("ssim"), "vec": metrics.get("vec"), "paths": metrics.get("num_paths"), "layers": metrics.get("num_layers"),
             "seconds": (metrics.get("seconds") or {}).get("total"),
             **{key: metrics.get(key) for key in OBJECT_FIGURES},
             "setting": overrides,
@@ -158,17 +158,18 @@ def summary_tables(rows: list[dict]) -> str:
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for row in rows:
         groups[(_label(row), row["num_paths"])].append(row)
-    lines = ["| method / setting | N | images | MSE | PSNR | SSIM | VeC % (mean ± std) | paths | layers | seconds |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| method / setting | N | images | MSE | SVG MSE | PSNR | SSIM | VeC % (mean ± std) | paths | layers | seconds |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for (label, paths), members in sorted(groups.items(), key=lambda item: (item[0][0], item[0][1] or 0)):
         mse = _mean_std([r["mse"] for r in members])[0]
+        svg_mse = _mean_std([r.get("svg_mse") for r in members])[0]
         psnr = _mean_std([r["psnr"] for r in members])[0]
         ssim = _mean_std([r["ssim"] for r in members])[0]
         vec, vec_std = _mean_std([None if r["vec"] is None else 100 * r["vec"] for r in members])
         count = _mean_std([r["paths"] for r in members])[0]
         layers = _mean_std([r["layers"] for r in members])[0]
         seconds = _mean_std([r["seconds"] for r in members])[0]
-        lines.append(f"| {label} | {paths} | {len(members)} | {mse:.5f} | {psnr:.2f} | {ssim:.3f} | {vec:.1f} ± {vec_std:.1f} "
+        lines.append(f"| {label} | {paths} | {len(members)} | {mse:.5f} | {svg_mse:.5f} | {psnr:.2f} | {ssim:.3f} | {vec:.1f} ± {vec_std:.1f} "
                      f"| {count:.0f} | {layers:.1f} | {seconds:.1f} |")
     if any(r.get(key) is not None for r in rows for key in OBJECT_FIGURES):
         lines += ["", "| method / setting | N | images | " + " | ".join(OBJECT_FIGURES) + " |",

@@ -28,7 +28,7 @@ METHODS = {
     "vtracer": ["method=vtracer"],
     "vtracer_compact": ["method=vtracer", "baselines.vtracer.filter_speckle=16", "baselines.vtracer.layer_difference=32"],
 }
-FIGURES = ["mse", "vec", "edit_iou", "select_iou", "select_precision", "lod_mse_25", "lod_mse_50", "structure_mse",
+FIGURES = ["mse", "svg_mse", "vec", "edit_iou", "select_iou", "select_precision", "lod_mse_25", "lod_mse_50", "structure_mse",
            "background_repaints", "num_paths"]
 
 

@@ -56,7 +56,7 @@ def main() -> None:
     args = parser.parse_args()
     args.images, args.overrides = split_images(args.images, args.overrides)
     rows = []
-    print("| image | N | " + " | ".join(STAGES) + " | visual steps | ms/step | cold s | cached s | peak MB | MSE | PSNR | SSIM | VeC | paths |")
+    print("| image | N | " + " | ".join(STAGES) + " | visual steps | ms/step | cold s | cached s | peak MB | MSE | SVG MSE | PSNR | SSIM | VeC | paths |")
     print("|" + "---|" * (len(STAGES) + 12))
     with tempfile.TemporaryDirectory() as scratch:
         for paths in args.paths:
@@ -78,14 +78,14 @@ def main() -> None:
                 per_step = 1000.0 * seconds.get("visual", 0.0) / steps if steps else float("nan")
                 row = {"image": image, "num_paths": paths, "stage_seconds": {s: seconds.get(s) for s in STAGES},
                        "cold_s": round(cold, 2), "cached_s": round(cached, 2), "peak_mb": round(peak, 1),
-                       "mse": metrics["mse"], "psnr": metrics["psnr"], "ssim": metrics["ssim"],
+                       "mse": metrics["mse"], "svg_mse": metrics.get("svg_mse"), "psnr": metrics["psnr"], "ssim": metrics["ssim"],
                        "vec": metrics.get("vec"), "paths": metrics["num_paths"], "visual_steps": steps,
                        "visual_ms_per_step": round(per_step, 2)}
                 rows.append(row)
                 stage_cells = " | ".join(f"{seconds.get(s, 0):.2f}" for s in STAGES)
                 vec = f"{row['vec']:.3f}" if isinstance(row["vec"], (int, float)) else "-"
                 print(f"| {image} | {paths} | {stage_cells} | {steps} | {per_step:.1f} | {row['cold_s']:.1f} | {row['cached_s']:.2f} | "
-                      f"{row['peak_mb']:.0f} | {row['mse']:.5f} | {row['psnr']:.2f} | {row['ssim']:.3f} | {vec} | {row['paths']} |",
+                      f"{row['peak_mb']:.0f} | {row['mse']:.5f} | {row['svg_mse']:.5f} | {row['psnr']:.2f} | {row['ssim']:.3f} | {vec} | {row['paths']} |",
                       flush=True)
     for paths in args.paths:
         chosen = [r for r in rows if r["num_paths"] == paths]
@@ -94,7 +94,7 @@ def main() -> None:
             vecs = [r["vec"] for r in chosen if isinstance(r["vec"], (int, float))]
             print(f"mean of {len(chosen)} images at {paths} paths: cold {mean('cold_s'):.1f} s, cached "
                   f"{mean('cached_s'):.2f} s, peak {max(r['peak_mb'] for r in chosen):.0f} MB, MSE {mean('mse'):.5f}, "
-                  f"VeC {sum(vecs) / max(1, len(vecs)):.3f}, Stage II {mean('visual_ms_per_step'):.1f} ms/step")
+                  f"SVG MSE {mean('svg_mse'):.5f}, VeC {sum(vecs) / max(1, len(vecs)):.3f}, Stage II {mean('visual_ms_per_step'):.1f} ms/step")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
 

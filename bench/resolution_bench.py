@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -25,18 +24,9 @@ from pipeline_bench import IMAGES, REPO, split_images  # the same development im
 sys.path.insert(0, str(REPO))
 
 
-def render(svg_text: str, width: int, height: int) -> np.ndarray:
-    """RGB in [0, 1] (height, width, 3) of an SVG drawn by resvg at width x height pixels."""
-    from stages.objects import rasterise
-
-    svg_text = re.sub(r'(<svg[^>]*?)\swidth="[^"]*"', rf'\1 width="{width}"', svg_text, count=1)
-    svg_text = re.sub(r'(<svg[^>]*?)\sheight="[^"]*"', rf'\1 height="{height}"', svg_text, count=1)
-    rgba = rasterise(svg_text).astype(np.float64)
-    return rgba[..., :3] * rgba[..., 3:] + (1.0 - rgba[..., 3:])  # white where nothing is drawn
-
-
 def main() -> None:
     from stages.load import decode, fit_canvas
+    from stages.objects import draw_svg
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--images", nargs="*", default=IMAGES)
@@ -61,7 +51,7 @@ def main() -> None:
                 subprocess.run([sys.executable, str(REPO / "run.py"), f"input={source}", f"num_paths={args.paths}",
                                 f"canvas.size={size}", f"hydra.run.dir={out}", *args.overrides],
                                env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-                drawn = render((out / "final.svg").read_text(), target.shape[1], target.shape[0])
+                drawn = draw_svg((out / "final.svg").read_text(), target.shape[1], target.shape[0])
                 row[f"mse_{size}"] = float(np.mean((drawn - target) ** 2))
                 row[f"paths_{size}"] = json.loads((out / "metrics.json").read_text())["num_paths"]
             row["ratio"] = row[f"mse_{large}"] / row[f"mse_{small}"]

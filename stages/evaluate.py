@@ -1,6 +1,8 @@
 """Step 9: the paper's figures for one result, the same for every method.
 
-- MSE, PSNR, SSIM of the final render against the input canvas;
+- MSE, PSNR, SSIM of the final render against the input canvas, and ``svg_mse``, the MSE
+  of ``final.svg`` as an SVG viewer draws it (resvg, at the canvas size): the picture a
+  user gets, free of this project's rasterizer;
 - VeC, vector compactness: ``vec_masks`` masks drawn at random (seeded) from a
   segmentation of the input (masks of at least ``vec_min_share`` of the canvas); for each,
   the share of the paths interacting with it (more than ``vec_touch`` of the path's area
@@ -204,7 +206,7 @@ def clip_similarity(result: np.ndarray, caption: str, model: str) -> float:
 
 class Evaluate(Stage):
     VERSION = 3
-    LIBRARIES = ("torch", "scikit-image", "numpy")
+    LIBRARIES = ("torch", "scikit-image", "numpy", "resvg-py")
 
     def __init__(self, vec_masks: int = 4, vec_inside: float = 0.85, vec_touch: float = 0.05,
                  vec_min_share: float = 0.02, seed: int = 0,
@@ -217,6 +219,7 @@ class Evaluate(Stage):
 
     def run(self, export: dict, image: dict, segmentation: dict) -> dict:
         from stages.export import image_metrics
+        from stages.objects import draw_svg
         from vector.raster import scene_masks
         from vector.svg import from_svg
 
@@ -224,6 +227,8 @@ class Evaluate(Stage):
         scene, background, rule = from_svg(export["final.svg"])
         background = background if background is not None else (1.0, 1.0, 1.0)
         figures: dict = dict(image_metrics(result, target))
+        height, width = target.shape[:2]
+        figures["svg_mse"] = round(mse(draw_svg(export["final.svg"], width, height, background), target), 6)
         drawn = scene_masks(scene, rule)
         masks = load_masks(segmentation)
         eligible = [k for k, m in enumerate(masks) if m.sum() >= self.vec_min_share * m.size]

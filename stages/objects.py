@@ -51,15 +51,29 @@ def source_beside(image_path: str | Path) -> Path:
     return Path(image_path).with_suffix(".svg")
 
 
-def rasterise(svg_text: str) -> np.ndarray:
+def rasterise(svg_text: str, width: int | None = None, height: int | None = None) -> np.ndarray:
     """RGBA in [0, 1] (H, W, 4), not premultiplied, of an SVG rendered by resvg at its own
-    width and height."""
+    width and height, or at ``width`` x ``height`` pixels (its viewBox drawn onto them)."""
     import resvg_py
     from PIL import Image
 
+    if width is not None and height is not None:
+        # The document's own size, not resvg's: resvg keeps the aspect ratio of a size it
+        # is given, and a viewBox of 64 x 38.4 at 64 px wide would come out 39 rows high.
+        root = ET.fromstring(svg_text)
+        root.set("width", str(int(width)))
+        root.set("height", str(int(height)))
+        svg_text = ET.tostring(root, encoding="unicode")
     png = resvg_py.svg_to_bytes(svg_string=svg_text)
     with Image.open(io.BytesIO(bytes(png))) as image:
         return np.asarray(image.convert("RGBA"), dtype=np.float32) / 255.0
+
+
+def draw_svg(svg_text: str, width: int, height: int, background=(1.0, 1.0, 1.0)) -> np.ndarray:
+    """RGB in [0, 1] (height, width, 3), float64: what an SVG viewer (resvg) shows of
+    ``svg_text`` scaled to width x height px, over ``background`` where nothing is drawn."""
+    rgba = rasterise(svg_text, width, height).astype(np.float64)
+    return rgba[..., :3] * rgba[..., 3:] + np.asarray(background, np.float64) * (1.0 - rgba[..., 3:])
 
 
 def rasterise_alpha(svg_text: str) -> np.ndarray:

@@ -288,11 +288,15 @@ def test_end_to_end_run_folder_follows_the_contract(tmp_path, image_file):
 def test_independent_render_of_the_svg_matches_final_png(tmp_path, image_file):
     resvg_py = pytest.importorskip("resvg_py")
     out = tmp_path / "run"
-    run_pipeline(out, tmp_path / "cache", f"input={image_file}", *FAST, "canvas.size=128", "num_paths=24")
+    metrics = run_pipeline(out, tmp_path / "cache", f"input={image_file}", *FAST, "canvas.size=128", "num_paths=24")
     ours = np.asarray(Image.open(out / "final.png").convert("RGB"), dtype=np.float64) / 255
     png = resvg_py.svg_to_bytes(svg_string=(out / "final.svg").read_text(), width=128, height=128)
     theirs = np.asarray(Image.open(io.BytesIO(bytes(png))).convert("RGB"), dtype=np.float64) / 255
-    assert 10 * math.log10(1 / np.mean((ours - theirs) ** 2)) >= 35.0
+    assert 10 * math.log10(1 / np.mean((ours - theirs) ** 2)) >= 40.0  # 38 dB with a 1 px prefilter
+    # svg_mse is the written SVG as that viewer draws it, against the input canvas.
+    target = np.asarray(Image.open(out / "input.png").convert("RGB"), dtype=np.float64) / 255
+    assert metrics["svg_mse"] == pytest.approx(np.mean((theirs - target) ** 2), abs=1e-5)
+    assert metrics["svg_mse"] != metrics["mse"]
 
 
 def test_path_count_sweep_reuses_upstream_stages(tmp_path, image_file):
