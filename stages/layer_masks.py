@@ -71,7 +71,7 @@ def inscribed_radius(mask: np.ndarray) -> float:
 
 
 class LayerMasks(Stage):
-    VERSION = 5
+    VERSION = 6  # 6: a shape's rim joins the shape
     LIBRARIES = ("numpy", "scipy")
 
     def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5,
@@ -122,23 +122,34 @@ class LayerMasks(Stage):
             layer += 1
         return layer, container
 
-    def pieces(self, kept: list[np.ndarray], layer: list[int], container: list[int], image: np.ndarray) -> set[int]:
-        """The placed masks that are pieces of their container (``kept``: the placed masks back
-        to front, ``container[k]``: the index of the front-most mask mask k lies inside, -1 for
-        none): within it (``PIECE_INSIDE`` of their area) and of the colour it shows, the median
-        of ``image`` ((H, W, 3) in [0, 1]) over the mask against that over the container's
-        pixels that no mask of a later layer covers (all its pixels when under ``MIN_SHOWN``
-        of them), within ``same_colour``. What the container shows, not its own median: a
-        silhouette is mostly the part that fills it (a sheep's wool), and shows only its
-        outline, so the wool's stray curls are parts, not pieces."""
-        shown = [None] * len(kept)  # the pixels of each mask no mask of a later layer covers
+    @staticmethod
+    def shown_colours(kept: list[np.ndarray], layer: list[int], image: np.ndarray) -> list[np.ndarray]:
+        """The colour each placed mask (``kept``, back to front, in ``layer``) shows: the median
+        of ``image`` ((H, W, 3) in [0, 1]) over its pixels that no mask of a later layer
+        covers, or over all its pixels when it shows under ``MIN_SHOWN`` of them (the colour
+        its path will take, as ``stages.color`` has it). What a mask shows, not its own
+        median: a silhouette is mostly the part that fills it (a sheep's wool), and shows
+        only its outline."""
+        colours: list = [None] * len(kept)
         in_front = np.zeros(kept[0].shape, bool)
         for value in sorted(set(layer), reverse=True):
             members = [k for k, v in enumerate(layer) if v == value]
             for k in members:
-                shown[k] = kept[k] & ~in_front
+                shown = kept[k] & ~in_front
+                seen = shown if np.count_nonzero(shown) >= MIN_SHOWN * np.count_nonzero(kept[k]) else kept[k]
+                colours[k] = np.median(image[seen], axis=0)
             for k in members:
                 in_front |= kept[k]
+        return colours
+
+    def pieces(self, kept: list[np.ndarray], colours: list[np.ndarray], container: list[int],
+               image: np.ndarray) -> set[int]:
+        """The placed masks that are pieces of their container (``kept``: the placed masks back
+        to front, ``colours``: what each shows (``shown_colours``), ``container[k]``: the index
+        of the front-most mask mask k lies inside, -1 for none): within it (``PIECE_INSIDE``
+        of their area), with the median of ``image`` over the mask within ``same_colour`` of
+        the colour the container shows (so a sheep's stray curls, the wool's colour in front
+        of a silhouette that shows its outline, are parts, not pieces)."""
         found = set()
         for k, outer in enumerate(container):
             if outer < 0:
@@ -146,12 +157,51 @@ class LayerMasks(Stage):
             mask = kept[k]
             if np.count_nonzero(mask & kept[outer]) < PIECE_INSIDE * np.count_nonzero(mask):
                 continue
-            # The colour the container's path will take (stages.color): that of the pixels it
-            # shows, or of all its pixels when it shows too few of them.
-            seen = shown[outer] if np.count_nonzero(shown[outer]) >= MIN_SHOWN * np.count_nonzero(kept[outer]) else kept[outer]
-            distance = np.linalg.norm(np.median(image[mask], axis=0) - np.median(image[seen], axis=0))
-            if distance <= self.same_colour:
+            if np.linalg.norm(np.median(image[mask], axis=0) - colours[outer]) <= self.same_colour:
                 found.add(k)
+        return found
+
+    def rims(self, kept: list[np.ndarray], colours: list[np.ndarray], image: np.ndarray, radius: float,
+             skip: set[int]) -> dict[int, int]:
+        """The placed masks that are the rim of another (``kept``, ``colours`` as for
+        ``pieces``; masks in ``skip`` take no part): thinner than ``radius`` px (``inscribed_radius``),
+        with their median colour within ``same_colour`` of what a mask that is not thin shows,
+        a mask they overlap or touch (8-connected), and that the masks drawn between the two
+        cover no more than ``1 - PIECE_INSIDE`` of (grown by the rim, that mask draws what the
+        rim drew). Returns {rim: the mask it belongs to, the one of those it shares most
+        pixels and border with}. A finer level draws a shape's true edge
+        where a coarser one, simplified, drew it a pixel or two inside: that strip is the
+        shape's own edge, not a part. Left as a mask it takes a structure path, and a click
+        on the shape selects it without its edge (recoloured, an outline of the old colour)."""
+        from scipy import ndimage
+
+        boxed = [BoxedMask.of(mask) for mask in kept]
+        thin = [k not in skip and 0 < box.area and inscribed_radius(box.crop) < radius for k, box in enumerate(boxed)]
+        found = {}
+        for k in np.flatnonzero(thin):
+            box = boxed[k]
+            y0, x0 = max(box.y0 - 1, 0), max(box.x0 - 1, 0)
+            y1, x1 = box.y0 + box.crop.shape[0] + 1, box.x0 + box.crop.shape[1] + 1
+            near = ndimage.binary_dilation(kept[k][y0:y1, x0:x1], np.ones((3, 3), bool))
+            rim = kept[k][y0:y1, x0:x1]
+            colour = np.median(image[kept[k]], axis=0)
+            best, contact = None, 0
+            for j, other in enumerate(kept):
+                if j == k or j in skip or thin[j]:
+                    continue
+                touching = np.count_nonzero(near & other[y0:y1, x0:x1])
+                if touching <= contact or np.linalg.norm(colour - colours[j]) > self.same_colour:
+                    continue
+                # Moved to the drawing position of mask j, the rim's pixels change where a
+                # mask drawn between the two covers them.
+                between = np.zeros_like(rim)
+                for m in range(min(j, k) + 1, max(j, k)):
+                    if m not in skip:
+                        between |= kept[m][y0:y1, x0:x1] & rim
+                if np.count_nonzero(between) <= (1 - PIECE_INSIDE) * box.area:
+                    best, contact = j, touching
+            if best is not None:
+                found[int(k)] = best
         return found
 
     def run(self, masks: dict, image: dict | None = None) -> dict:
@@ -200,8 +250,14 @@ class LayerMasks(Stage):
         order = [(layer, index) for layer, indices in enumerate(members) for index in indices if index >= 0]
         if self.same_colour is not None and image is not None and order and is_flat(image["image"]):
             position = {index: k for k, (_, index) in enumerate(order)}
-            drop = self.pieces([stack[index] for _, index in order], [layer for layer, _ in order],
-                               [position.get(inside_of[index], -1) for _, index in order], image["image"])
+            placed_masks = [stack[index] for _, index in order]
+            colours = self.shown_colours(placed_masks, [layer for layer, _ in order], image["image"])
+            drop = self.pieces(placed_masks, colours, [position.get(inside_of[index], -1) for _, index in order],
+                               image["image"])
+            if rim:
+                for k, owner in self.rims(placed_masks, colours, image["image"], rim, drop).items():
+                    stack[order[owner][1]] |= stack[order[k][1]]
+                    drop.add(k)
             order = [entry for k, entry in enumerate(order) if k not in drop]
         kept = [np.ones((height, width), bool)] + [stack[index] for _, index in order]
         return {

@@ -187,6 +187,30 @@ def test_a_thin_rim_the_background_cut_leaves_is_left_out():
     assert (spilled & white).sum() > (spilled & ~white).sum() and len(kept(spilled, rim)) == 2
 
 
+def test_a_shapes_rim_from_a_finer_level_joins_the_shape():
+    # A coarse level drew the face 2 px inside its true edge; a finer level's mask is the
+    # strip between, of the face's colour. The strip is the face's own edge, not a part.
+    image = face_image()
+    coarse, rim = disc(50, 50, 34), disc(50, 50, 36) & ~disc(50, 50, 34)
+    eye = disc(40, 36, 5)
+
+    def layered(extra, rim_radius=6.0, picture=image):
+        stack = np.stack([coarse, *extra])
+        segmented = {"masks": pack(stack), "mask_level": np.arange(len(stack)), "canvas": [SIZE, SIZE]}
+        out = LayerMasks(plain_background=0.1, same_colour=0.1, rim_radius=rim_radius).run(
+            masks=segmented, image={"image": picture})
+        return load_masks(out)
+
+    kept = layered([rim, eye])
+    assert len(kept) == 3 and np.array_equal(kept[1], coarse | rim)  # the face, whole, and its eye
+    assert np.array_equal(kept[2], eye)                              # a part of another colour stays
+    assert len(layered([rim, eye], rim_radius=0.0)) == 4             # off: the strip is a mask
+    # A strip of another colour (an outline drawn round the face) is a part of its own.
+    outlined = image.copy()
+    outlined[rim] = (0.4, 0.2, 0.1)
+    assert len(layered([rim], picture=outlined)) == 3
+
+
 def test_background_path_takes_the_plain_background_colour():
     # A purple object covers most of a white canvas; the background path shows only at
     # a thin margin behind a second full-size path, so the visible rule would pick purple.
