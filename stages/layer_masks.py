@@ -17,7 +17,10 @@ colour still differ in texture), a placed mask lying within the front-most mask 
 inside, with the colour M shows (the median of the input over it, against that over M's
 pixels that no later layer covers), is dropped: it is a piece of M that a finer level cut
 out (a body split by a highlight), not a part of its own. Drawn in front of M it changes almost no pixel, takes a structure path from the budget
-and, being a shape of its own, splits M in two for a click that selects objects.
+and, being a shape of its own, splits M in two for a click that selects objects. A placed
+mask thinner than ``rim_radius`` with the colour a shape it touches shows joins that shape
+(``rims``): a finer level's strip along the edge that a coarser level drew a pixel or two
+inside; left a mask, recolouring the shape would leave an outline of its old colour.
 
 With ``plain_background`` (an RGB tolerance; null = off), masks lying at least
 ``background_share`` inside the image's plain background (``stages.images.plain_background``:
