@@ -34,6 +34,14 @@ def test_disc_area_is_analytic(size):
     assert area == pytest.approx(math.pi * r * r, rel=0.01)
 
 
+def test_long_segments_are_drawn_as_curves_not_chords():
+    # A disc of four cubic segments 160 px long: eight chords each would cut 0.6 % of its
+    # area off (a viewer draws the curve); chords of at most MAX_CHORD px cut 0.01 %.
+    r = 102.4
+    area = covered_area(disc(128.37, 127.79, r, segments=4), 256)
+    assert area == pytest.approx(math.pi * r * r, rel=0.001)
+
+
 @pytest.fixture(params=["paths", "levels"])
 def walk(request, monkeypatch):
     """Composite path by path, or by depth levels (the two walks must agree)."""

@@ -7,8 +7,10 @@ with the 'over' rule. Gradients reach control points (through the distances of t
 pixels in the anti-aliasing band) and fills (through compositing).
 
 How it stays fast on a CPU:
-- every cubic segment becomes a polyline of ``SAMPLES`` points;
-- each path is handled only inside its bounding box (plus the 1 px band); all boxes of a
+- every cubic segment becomes a polyline of ``SAMPLES`` points, more on a long segment
+  (no chord longer than ``MAX_CHORD``: fitted outlines have few, long segments, and a
+  polyline inside a curve's bulge draws edges that a viewer, drawing the curve, does not);
+- each path is handled only inside its bounding box (plus the prefilter's band); all boxes of a
   scene live in one flat buffer, each box row one pixel wider than the box;
 - the winding number comes from edge crossings per pixel row (scatter-added into the
   buffer) and one cumulative sum: every row's crossings sum to zero for a closed path, so
@@ -28,9 +30,11 @@ from typing import Sequence
 
 import torch
 
-SAMPLES = 8  # polyline points per cubic segment
+SAMPLES = 8  # polyline points per cubic segment, at least
+MAX_CHORD = 4.0  # px: ... and more on a long segment, so that no chord is longer than this,
+MAX_SAMPLES = 64  # ... up to this many
 FILL_RULES = ("nonzero", "evenodd")
-_NO_KEY = torch.iinfo(torch.long).max  # no candidate within 1 px
+_NO_KEY = torch.iinfo(torch.long).max  # no candidate within the prefilter's reach
 # Mean box area (px) up to which compositing walks depth levels rather than paths: below
 # it the walk is bound by launches per path, above it by the gathers per pixel (measured:
 # 110 small paths 5.8 -> 1.7 ms forward and back; 112 photo paths of 1400 px each 9.6 ms
@@ -125,12 +129,19 @@ def _polylines(points: Sequence[torch.Tensor], sizes: list[list[int]], ids: Sequ
     count = 3 * per_contour[contour_of_segment]
     offsets = torch.arange(4, device=device)
     index = base[:, None] + (3 * local[:, None] + offsets) % count[:, None]  # (nseg, 4)
-    t = torch.arange(SAMPLES, device=device, dtype=control.dtype) / SAMPLES
+    corners = control[index]  # (nseg, 4, 2)
+    with torch.no_grad():
+        # Enough samples that no chord is longer than MAX_CHORD: the curve bulges past a
+        # chord of length L by about L^2 k / 8 (k its curvature), and a viewer draws the curve.
+        reach = (corners[:, 1:] - corners[:, :-1]).detach().norm(dim=-1).sum(1)
+        samples = torch.ceil(reach / MAX_CHORD).clamp_(SAMPLES, MAX_SAMPLES).long()
+    segment, rank = _enumerate(samples)
+    t = (rank.to(control.dtype) / samples.index_select(0, segment).to(control.dtype))[:, None]
     mt = 1 - t
-    basis = torch.stack([mt ** 3, 3 * mt ** 2 * t, 3 * mt * t ** 2, t ** 3], dim=1)  # (K, 4)
-    vertices = torch.einsum("kj,sjd->skd", basis, control[index]).reshape(-1, 2)
-    path_of_vertex = torch.repeat_interleave(path_of_contour[contour_of_segment], SAMPLES)
-    vertex_count = per_contour * SAMPLES
+    basis = torch.cat([mt ** 3, 3 * mt ** 2 * t, 3 * mt * t ** 2, t ** 3], dim=1)  # (V, 4)
+    vertices = torch.einsum("vj,vjd->vd", basis, corners.index_select(0, segment))
+    path_of_vertex = path_of_contour[contour_of_segment].index_select(0, segment)
+    vertex_count = torch.zeros_like(per_contour).index_add_(0, contour_of_segment, samples)
     vertex_start = torch.cumsum(vertex_count, 0) - vertex_count
     following = torch.arange(vertices.shape[0], device=device) + 1
     following[vertex_start + vertex_count - 1] = vertex_start
