@@ -172,10 +172,10 @@ class LayerMasks(Stage):
         a mask they overlap or touch (8-connected), and that the masks drawn between the two
         cover no more than ``1 - PIECE_INSIDE`` of (grown by the rim, that mask draws what the
         rim drew). Returns {rim: the mask it belongs to, the one of those it shares most
-        pixels and border with}. A finer level draws a shape's true edge
-        where a coarser one, simplified, drew it a pixel or two inside: that strip is the
-        shape's own edge, not a part. Left as a mask it takes a structure path, and a click
-        on the shape selects it without its edge (recoloured, an outline of the old colour)."""
+        pixels and border with}. A finer level draws a shape's true edge where a coarser
+        one, simplified, drew it a pixel or two inside: that strip is the shape's own edge,
+        not a part. Left as a mask it takes a structure path, and a click on the shape
+        selects it without its edge (recoloured, an outline of the old colour)."""
         from scipy import ndimage
 
         boxed = [BoxedMask.of(mask) for mask in kept]
