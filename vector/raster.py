@@ -2,8 +2,8 @@
 
 Coverage of a pixel by a path comes from the signed distance ``sd`` of the pixel centre
 to the path's boundary (positive inside, by the fill rule): ``smoothstep((sd + r) / 2r)``,
-a prefilter ``r = FILTER_RADIUS`` px wide on either side of the edge. Paths are composited back to front
-with the 'over' rule. Gradients reach control points (through the distances of the
+a prefilter ``r = FILTER_RADIUS`` px wide on either side of the edge. Paths are composited
+back to front with the 'over' rule. Gradients reach control points (through the distances of the
 pixels in the anti-aliasing band) and fills (through compositing).
 
 How it stays fast on a CPU:
@@ -16,9 +16,9 @@ How it stays fast on a CPU:
   buffer) and one cumulative sum: every row's crossings sum to zero for a closed path, so
   a single cumsum over the whole flat buffer gives every box's winding at once;
 - the nearest edge is searched without autograd, only over the pixels within the
-  prefilter's reach of each edge's box (one reduction of a packed distance-and-candidate key), and the distance is
-  then recomputed for band pixels only, by an autograd function with its gradient written
-  out (the gradient of a min is that of its argmin);
+  prefilter's reach of each edge's box (one reduction of a packed distance-and-candidate
+  key), and the distance is then recomputed for band pixels only, by an autograd function
+  with its gradient written out (the gradient of a min is that of its argmin);
 - compositing is an autograd function of its own that walks the paths' boxes and uses the
   closed form dI/d(alpha_k) = T_k (c_k - I_(k-1)) on the way back; small paths are walked
   by depth level, all the paths of a level (disjoint boxes) at once.
@@ -133,7 +133,7 @@ def _polylines(points: Sequence[torch.Tensor], sizes: list[list[int]], ids: Sequ
     with torch.no_grad():
         # Enough samples that no chord is longer than MAX_CHORD: the curve bulges past a
         # chord of length L by about L^2 k / 8 (k its curvature), and a viewer draws the curve.
-        reach = (corners[:, 1:] - corners[:, :-1]).detach().norm(dim=-1).sum(1)
+        reach = (corners[:, 1:] - corners[:, :-1]).norm(dim=-1).sum(1)
         samples = torch.ceil(reach / MAX_CHORD).clamp_(SAMPLES, MAX_SAMPLES).long()
     segment, rank = _enumerate(samples)
     t = (rank.to(control.dtype) / samples.index_select(0, segment).to(control.dtype))[:, None]
@@ -158,8 +158,9 @@ def _enumerate(counts: torch.Tensor):
 
 
 class _Band(torch.autograd.Function):
-    """Coverage of band pixels, smoothstep((sign d + r) / 2r) with r = ``FILTER_RADIUS``, d the pixel centre's distance
-    to its edge from vertex ``first`` to vertex ``second`` (indices into ``vertices`` (E, 2)).
+    """Coverage of band pixels, smoothstep((sign d + r) / 2r) with r = ``FILTER_RADIUS``, d the
+    pixel centre's distance to its edge from vertex ``first`` to vertex ``second`` (indices
+    into ``vertices`` (E, 2)).
 
     The gradient is written out: with t the clamped foot of the pixel on the edge and n the
     unit vector from there to the pixel, dd/d(first) = -(1 - t) n and dd/d(second) = -t n.
