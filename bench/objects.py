@@ -11,6 +11,11 @@ objects, one-click selection (edit_iou, select_iou, select_precision), the first
 the paths and the structure alone (lod), background repaints, paths and seconds. Then the
 issue's targets, each with the figure it compares. Run folders go under ``--out``; the
 cache is the usual one, so a second call only re-reports.
+
+It also prints VeC of each source SVG itself, its top-level elements taken as the paths:
+what a drawing whose paths are exactly the objects scores. A shape behind the objects in
+front of it (a face behind its eyes) interacts with them and lies in none, so this is far
+below 1 and a result made of many small paths can score above it.
 """
 from __future__ import annotations
 
@@ -35,6 +40,19 @@ FIGURES = ["mse", "svg_mse", "vec", "edit_iou", "select_iou", "select_precision"
 def vector_images(folder: Path) -> list[str]:
     """The names of the PNG images in ``folder`` with their SVG source beside them."""
     return sorted(p.stem for p in folder.glob("*.png") if p.with_suffix(".svg").is_file())
+
+
+def source_vec(svg_text: str, width: int, height: int, inside: float, touch: float, min_share: float) -> float:
+    """VeC of a source SVG's own top-level elements as paths, against themselves as the
+    objects (those of at least ``min_share`` of the canvas), as ``Evaluate`` scores a result."""
+    import numpy as np
+
+    from stages.evaluate import vector_compactness
+    from stages.objects import object_masks
+
+    masks = object_masks(svg_text, width, height)
+    scores = vector_compactness(masks, masks[masks.reshape(len(masks), -1).mean(1) >= min_share], inside, touch)
+    return float(np.nanmean(scores))
 
 
 def mean(values) -> float | None:
@@ -104,6 +122,15 @@ def main() -> None:
             seconds = mean([r["seconds"]["total"] for r in rows])
             print(f"| {method} | {paths} | {len(rows)} | " + " | ".join(show(means[(method, paths)][k]) for k in FIGURES)
                   + f" | {seconds:.1f} |")
+    from stages.load import decode, fit_canvas
+
+    evaluation, truth = cfg.evaluation.metrics, []
+    for name in images:
+        height, width = fit_canvas(decode(folder / f"{name}.png"), args.size).shape[:2]
+        truth.append(source_vec((folder / f"{name}.svg").read_text(encoding="utf-8"), width, height,
+                                evaluation.vec_inside, evaluation.vec_touch, evaluation.vec_min_share))
+    print(f"\nVeC of the source SVGs themselves (their objects as the paths): {show(mean(truth))} ("
+          + ", ".join(f"{name} {value:.2f}" for name, value in zip(images, truth)) + ")")
     if "layered" in args.methods and 128 in args.paths:
         ours = means[("layered", 128)]
         print("\nTargets (layered, N=128):")
