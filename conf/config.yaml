@@ -23,6 +23,10 @@ cache:
   lock: flock          # flock (local disk) | lockfile (O_EXCL lock files, for NFS-like shares)
   stale_seconds: 3600  # a lockfile older than this belongs to a dead run
 
+raster:                     # the differentiable rasterizer's anti-aliasing, as the optimisation stages use it
+  filter_radius: 0.6        # px of the canvas on either side of an edge: about a viewer's anti-aliasing of exact edges (null = the rasterizer's FILTER_RADIUS)
+  filter_radius_photo: 1.2  # ... on a photo: px at 512, scaled with the canvas side, never below filter_radius (null = filter_radius)
+
 load:
   _target_: stages.load.LoadImage
   path: ${input}
@@ -66,6 +70,8 @@ structure:
   colour_low: 0.2           # random mask colours are uniform in [colour_low, 1]
   seed: ${seed}
   device: ${device}
+  filter_radius: ${raster.filter_radius}
+  filter_radius_photo: ${raster.filter_radius_photo}
 
 refit:                      # the coloured structure paths fitted to the input's edges (not in the paper)
   _target_: stages.refit.StructureRefit
@@ -75,6 +81,8 @@ refit:                      # the coloured structure paths fitted to the input's
   eps: 1.0e-6
   background: ${canvas.background}
   device: ${device}
+  filter_radius: ${raster.filter_radius}
+  filter_radius_photo: ${raster.filter_radius_photo}
 
 visual:
   _target_: stages.visual.VisualRefinement
@@ -110,6 +118,8 @@ visual:
   skip_after_idle: 0.2      # a middle round keeping less than this share of its new paths skips to the last round (0 = the paper's schedule)
   background: ${canvas.background}
   device: ${device}
+  filter_radius: ${raster.filter_radius}
+  filter_radius_photo: ${raster.filter_radius_photo}
 
 export:
   _target_: stages.export.ExportSvg

@@ -14,6 +14,34 @@ def length_scale(image: np.ndarray) -> float:
     return max(image.shape[:2]) / REFERENCE_SIZE
 
 
+def check_filter(radius: float | None, radius_photo: float | None, stage: str) -> tuple[float | None, float | None]:
+    """A stage's ``filter_radius`` and ``filter_radius_photo`` as floats or None; raises
+    ``UserError`` (naming ``stage``) for one that is not positive."""
+    from pipeline import UserError
+
+    if any(value is not None and not value > 0 for value in (radius, radius_photo)):
+        raise UserError(f"{stage}.filter_radius and filter_radius_photo must be > 0 px (or null), "
+                        f"got {radius!r} and {radius_photo!r}")
+    return tuple(None if value is None else float(value) for value in (radius, radius_photo))
+
+
+def prefilter_for(image: np.ndarray, radius: float | None, radius_photo: float | None, side: int | None = None):
+    """The rasterizer's prefilter (``vector.raster.prefilter``) for an optimisation on
+    ``image`` (RGB in [0, 1]): ``radius`` px of the canvas (None: the rasterizer's own
+    ``FILTER_RADIUS``) on flat artwork, whose exact edges
+    a viewer draws about that sharp; on a photo ``radius_photo`` px at 512, scaled with the
+    canvas's long side (``side`` px, default the image's), and never narrower than ``radius``.
+    A photo's edges are soft: at 512 px a band twice as wide gave paths more to follow (its
+    SVG drew 0.86-0.95x the MSE) where at 256 px it is the same 0.6 px as flat artwork's."""
+    from stages.segment import flat_or
+    from vector.raster import FILTER_RADIUS, prefilter
+
+    radius = FILTER_RADIUS if radius is None else radius
+    side = max(image.shape[:2]) if side is None else side
+    photo = radius if radius_photo is None else max(radius, radius_photo * side / REFERENCE_SIZE)
+    return prefilter(flat_or(image, photo, radius))
+
+
 def save_png(image: np.ndarray, path: Path) -> None:
     """Write a float RGB(A) image in [0, 1] as an 8-bit PNG, creating folders."""
     path.parent.mkdir(parents=True, exist_ok=True)

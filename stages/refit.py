@@ -18,6 +18,7 @@ import numpy as np
 from tqdm import tqdm
 
 from pipeline import Stage, UserError
+from stages.images import check_filter
 
 
 class StructureRefit(Stage):
@@ -25,9 +26,11 @@ class StructureRefit(Stage):
     LIBRARIES = ("torch", "numpy")
 
     def __init__(self, iterations: int = 30, lr_points: float = 0.2, betas=(0.9, 0.9), eps: float = 1e-6,
-                 background=(1.0, 1.0, 1.0), device: str = "cpu"):
+                 background=(1.0, 1.0, 1.0), device: str = "cpu", filter_radius: float | None = None,
+                 filter_radius_photo: float | None = None):
         if iterations < 0 or lr_points <= 0:
             raise UserError("refit.iterations must be >= 0 and refit.lr_points > 0")
+        self.filter_radius, self.filter_radius_photo = check_filter(filter_radius, filter_radius_photo, "refit")
         self.iterations, self.lr_points = int(iterations), float(lr_points)
         self.betas, self.eps = tuple(float(b) for b in betas), float(eps)
         self.background, self.device = tuple(float(c) for c in background), device
@@ -36,7 +39,7 @@ class StructureRefit(Stage):
         import torch
         from torch.nn.functional import mse_loss
 
-        from stages.images import length_scale
+        from stages.images import length_scale, prefilter_for
         from vector.optim import Adam
         from vector.raster import composite, coverage
         from vector.scene import Scene
@@ -52,13 +55,14 @@ class StructureRefit(Stage):
             # lr_points is a step in px at 512, like every length in the config.
             optimizer = Adam(points, lr=self.lr_points * length_scale(image["image"]),
                              betas=self.betas, eps=self.eps)
-            for _ in tqdm(range(self.iterations), desc="structure refit", leave=False, disable=None):
-                optimizer.zero_grad()
-                cov = coverage(points, paths.width, paths.height, ids=[p.id for p in paths.paths],
-                               contours=[p.contours for p in paths.paths])
-                loss = mse_loss(composite(cov, fills, background), target)
-                loss.backward()
-                optimizer.step()
+            with prefilter_for(image["image"], self.filter_radius, self.filter_radius_photo):
+                for _ in tqdm(range(self.iterations), desc="structure refit", leave=False, disable=None):
+                    optimizer.zero_grad()
+                    cov = coverage(points, paths.width, paths.height, ids=[p.id for p in paths.paths],
+                                   contours=[p.contours for p in paths.paths])
+                    loss = mse_loss(composite(cov, fills, background), target)
+                    loss.backward()
+                    optimizer.step()
             for path, moved in zip(paths.paths, points):
                 path.points = moved.detach()
         shift = float(np.mean([(p.points - s).norm(dim=1).mean().item() for p, s in zip(paths.paths, start)])) if len(paths) else 0.0

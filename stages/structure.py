@@ -28,7 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from pipeline import Stage, UserError
-from stages.images import REFERENCE_SIZE
+from stages.images import REFERENCE_SIZE, check_filter
 from stages.segment import load_masks
 
 # torch and the vector core are imported where they are used: a fully cached run never needs them.
@@ -69,9 +69,11 @@ class StructureOptimizer(Stage):
     def __init__(self, iterations: int = 50, lr_points: float = 1.0, lr_colours: float = 0.01,
                  betas=(0.9, 0.9), eps: float = 1e-6, overlap_weight: float = 2e-7, overlap_theta: float = 178 / 255,
                  overlap_alpha: float = 0.3, composite_weight: float = 0.02, colour_low: float = 0.2,
-                 seed: int = 0, device: str = "cpu", max_size: int | None = None):
+                 seed: int = 0, device: str = "cpu", max_size: int | None = None, filter_radius: float | None = None,
+                 filter_radius_photo: float | None = None):
         if iterations < 0 or overlap_weight < 0 or composite_weight < 0:
             raise UserError("structure.iterations, overlap_weight and composite_weight must be >= 0")
+        self.filter_radius, self.filter_radius_photo = check_filter(filter_radius, filter_radius_photo, "structure")
         if max_size is not None and max_size < 16:
             raise UserError(f"structure.max_size must be at least 16 (px) or null, got {max_size!r}")
         self.max_size = None if max_size is None else int(max_size)
@@ -86,6 +88,7 @@ class StructureOptimizer(Stage):
 
         from torch.nn.functional import mse_loss
 
+        from stages.images import prefilter_for
         from vector.optim import Adam
         from vector.raster import composite, coverage
         from vector.scene import Scene
@@ -128,24 +131,26 @@ class StructureOptimizer(Stage):
         black, white = torch.zeros(3, device=device), torch.ones(3, device=device)
         overlap_weight = self.overlap_weight * REFERENCE_SIZE ** 2 / (height * width)
         losses = []
-        for _ in tqdm(range(self.iterations), desc="structure", leave=False, disable=None):
-            optimizer.zero_grad()
-            cov = coverage(points, width, height)
-            loss = torch.zeros((), device=device)
-            for layer in layer_ids:
-                part = cov.only(keep[layer])
-                loss = loss + mse_loss(composite(part, opaque_random, black), mask_images[layer])
-                if overlap_weight > 0:
-                    # One channel: the shadows are grey, and three would triple the cost.
-                    shade = composite(part, shadow, white[:1])[..., 0]
-                    loss = loss + overlap_weight * torch.relu(self.overlap_theta - shade).sum()
-            if self.composite_weight > 0:
-                loss = loss + self.composite_weight * mse_loss(composite(cov, fills, white), target)
-            loss.backward()
-            optimizer.step()
-            with torch.no_grad():
-                fills.clamp_(0.0, 1.0)
-            losses.append(loss.item())
+        # The flatness is the input's; the band is for the canvas optimised on.
+        with prefilter_for(image["image"], self.filter_radius, self.filter_radius_photo, max(height, width)):
+            for _ in tqdm(range(self.iterations), desc="structure", leave=False, disable=None):
+                optimizer.zero_grad()
+                cov = coverage(points, width, height)
+                loss = torch.zeros((), device=device)
+                for layer in layer_ids:
+                    part = cov.only(keep[layer])
+                    loss = loss + mse_loss(composite(part, opaque_random, black), mask_images[layer])
+                    if overlap_weight > 0:
+                        # One channel: the shadows are grey, and three would triple the cost.
+                        shade = composite(part, shadow, white[:1])[..., 0]
+                        loss = loss + overlap_weight * torch.relu(self.overlap_theta - shade).sum()
+                if self.composite_weight > 0:
+                    loss = loss + self.composite_weight * mse_loss(composite(cov, fills, white), target)
+                loss.backward()
+                optimizer.step()
+                with torch.no_grad():
+                    fills.clamp_(0.0, 1.0)
+                losses.append(loss.item())
         with torch.no_grad():
             for path, p, f in zip(scene.paths, points, fills):
                 path.points, path.fill = p.detach() / to_small, f.detach()

@@ -61,7 +61,7 @@ from scipy import ndimage
 from tqdm import tqdm
 
 from pipeline import Stage, UserError
-from stages.images import REFERENCE_SIZE, draws_background_again, length_scale, mostly_inside
+from stages.images import REFERENCE_SIZE, check_filter, draws_background_again, length_scale, mostly_inside, prefilter_for
 from stages.init_paths import check_outline, outline_tolerance, trace_path
 from stages.masks import BoxedMask
 
@@ -146,7 +146,8 @@ class VisualRefinement(Stage):
                  outline: str = "polygon", fit_tolerance: float = 1.0, split_at_objects: bool = False,
                  contain_in: str = "segment", plain_background: float | None = None, plateau_tolerance: float = 0.0,
                  plateau_window: int = 10, skip_after_idle: float = 0.0, final_cleanup: str = "none",
-                 device: str = "cpu"):
+                 device: str = "cpu", filter_radius: float | None = None, filter_radius_photo: float | None = None):
+        self.filter_radius, self.filter_radius_photo = check_filter(filter_radius, filter_radius_photo, "visual")
         if final_cleanup not in ("none", "plain", "all"):
             raise UserError(f"visual.final_cleanup must be none, plain or all, got {final_cleanup!r}")
         self.final_cleanup = final_cleanup
@@ -486,6 +487,10 @@ class VisualRefinement(Stage):
     def run(self, scene: dict, image: dict, masks: dict | None = None) -> dict:
         """``masks``: the segment stage's artifact, whose masks of the input (level 0) are the
         segments that ``contain_weight`` keeps each visual path inside."""
+        with prefilter_for(image["image"], self.filter_radius, self.filter_radius_photo):
+            return self._refine(scene, image, masks)
+
+    def _refine(self, scene: dict, image: dict, masks: dict | None) -> dict:
         import torch
 
         from stages.segment import load_masks

@@ -42,6 +42,31 @@ def test_long_segments_are_drawn_as_curves_not_chords():
     assert area == pytest.approx(math.pi * r * r, rel=0.001)
 
 
+def test_prefilter_sets_the_band_width_inside_its_block_only():
+    # A square's left edge at x = 10: pixel centres 0.5 and 1.5 px inside it, 0.5 px outside,
+    # in a middle row; coverage is smoothstep((d + r) / 2r) for a signed distance d.
+    def profile():
+        image = render([square(10.0, 4.0, 20.0)], BLACK, 32, 28)
+        return [1.0 - float(image[14, x, 0]) for x in (10, 11, 9)]
+
+    def expected(radius):
+        def smooth(d):
+            s = min(max((d + radius) / (2 * radius), 0.0), 1.0)
+            return s * s * (3 - 2 * s)
+        return [smooth(0.5), smooth(1.5), smooth(-0.5)]
+
+    assert raster.filter_radius() == raster.FILTER_RADIUS
+    assert profile() == pytest.approx(expected(raster.FILTER_RADIUS), abs=1e-5)
+    with raster.prefilter(2.0):
+        assert raster.filter_radius() == 2.0
+        wide = profile()
+    assert wide == pytest.approx(expected(2.0), abs=1e-5) and wide[1] < 0.99
+    assert raster.filter_radius() == raster.FILTER_RADIUS
+    with pytest.raises(ValueError):
+        with raster.prefilter(0.0):
+            pass
+
+
 @pytest.fixture(params=["paths", "levels"])
 def walk(request, monkeypatch):
     """Composite path by path, or by depth levels (the two walks must agree)."""
@@ -49,7 +74,8 @@ def walk(request, monkeypatch):
     return request.param
 
 
-def test_gradients_match_central_differences(walk):
+@pytest.mark.parametrize("radius", [raster.FILTER_RADIUS, 1.7])
+def test_gradients_match_central_differences(walk, radius):
     size = 24
     points = [star(10, 11, 7, 4, seed=1, dtype=torch.float64).requires_grad_(),
               star(14, 12, 6, 5, seed=2, dtype=torch.float64).requires_grad_()]
@@ -57,7 +83,8 @@ def test_gradients_match_central_differences(walk):
     weights = torch.rand(size, size, 3, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
 
     def loss():
-        return (render(points, fills, size, size, background=(0.3, 0.4, 0.5)) * weights).sum()
+        with raster.prefilter(radius):
+            return (render(points, fills, size, size, background=(0.3, 0.4, 0.5)) * weights).sum()
 
     loss().backward()
     h = 1e-5

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from shapes import square
@@ -10,15 +11,21 @@ from vector.raster import render_scene
 from vector.scene import Scene
 
 
-def test_refit_moves_an_edge_half_a_pixel_onto_the_image():
-    target_scene = Scene(48, 48)
-    target_scene.append(square(-1, -1, 50), (1.0, 1.0, 1.0, 1.0), layer=0)
-    target_scene.append(square(12.5, 12.5, 20), (0.2, 0.3, 0.7, 1.0), layer=1)
+def traced_square(size: int, corner: float, side: float):
+    """A blue square at (corner + 0.5) px of ``side`` on white, and the frozen structure scene
+    that traced it pixel-aligned (half a pixel too big): (arrays, target image, traced scene)."""
+    target_scene = Scene(size, size)
+    target_scene.append(square(-1, -1, size + 2), (1.0, 1.0, 1.0, 1.0), layer=0)
+    target_scene.append(square(corner + 0.5, corner + 0.5, side), (0.2, 0.3, 0.7, 1.0), layer=1)
     target = render_scene(target_scene).detach().numpy()
     traced = target_scene.clone()
-    traced.paths[1].points = square(12.0, 12.0, 21.0)     # pixel-aligned: half a pixel too big
+    traced.paths[1].points = square(corner, corner, side + 1.0)
     traced.freeze()
-    arrays = {**traced.to_arrays(), "quantised": target}
+    return {**traced.to_arrays(), "quantised": target}, target, traced
+
+
+def test_refit_moves_an_edge_half_a_pixel_onto_the_image():
+    arrays, target, traced = traced_square(48, 12.0, 20.0)
     out = StructureRefit(iterations=40, lr_points=0.4).run(scene=arrays, image={"image": target})
     fitted = Scene.from_arrays(out)
     error = lambda scene: float(((render_scene(scene).detach().numpy() - target) ** 2).mean())  # noqa: E731
@@ -29,3 +36,29 @@ def test_refit_moves_an_edge_half_a_pixel_onto_the_image():
     assert 0 < out["refit_shift"] < 1.0
     untouched = StructureRefit(iterations=0).run(scene=arrays, image={"image": target})
     assert all(torch.equal(a.points, b.points) for a, b in zip(Scene.from_arrays(untouched).paths, traced.paths))
+
+
+def test_the_prefilter_widens_with_the_canvas_on_photos_only():
+    from stages.images import prefilter_for
+    from vector.raster import filter_radius
+
+    photo = np.random.default_rng(0).random((64, 64, 3))
+    flat = np.zeros((64, 64, 3))
+    flat[:, 32:] = 1.0
+
+    def radius(image, side, photo_radius=1.2):
+        with prefilter_for(image, 0.6, photo_radius, side):
+            return filter_radius()
+
+    assert [radius(photo, side) for side in (128, 256, 512, 1024)] == pytest.approx([0.6, 0.6, 1.2, 2.4])
+    assert radius(flat, 512) == radius(flat, 1024) == 0.6
+    assert radius(photo, 512, None) == 0.6
+    assert radius(photo, None) == 0.6  # the image's own side, 64 px
+
+
+def test_the_refit_optimises_under_its_prefilter():
+    arrays, target, _ = traced_square(32, 8.0, 14.0)
+    moved = [StructureRefit(iterations=10, lr_points=0.4, filter_radius=r).run(scene=arrays, image={"image": target})
+             for r in (None, 0.6, 2.0)]
+    assert np.array_equal(moved[0]["scene_points"], moved[1]["scene_points"])
+    assert not np.allclose(moved[1]["scene_points"], moved[2]["scene_points"])

@@ -2,7 +2,8 @@
 
 Coverage of a pixel by a path comes from the signed distance ``sd`` of the pixel centre
 to the path's boundary (positive inside, by the fill rule): ``smoothstep((sd + r) / 2r)``,
-a prefilter ``r = FILTER_RADIUS`` px wide on either side of the edge. Paths are composited
+a prefilter ``r`` px wide on either side of the edge (``FILTER_RADIUS``, or what an
+optimisation stage sets with ``prefilter``). Paths are composited
 back to front with the 'over' rule. Gradients reach control points (through the distances of the
 pixels in the anti-aliasing band) and fills (through compositing).
 
@@ -25,8 +26,10 @@ How it stays fast on a CPU:
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Iterator, Sequence
 
 import torch
 
@@ -47,6 +50,27 @@ LEVEL_AREA = 256
 # sharper and worse: at 1 px the development set's SVGs, drawn by resvg, had 1.4x the MSE
 # they have at 0.6 (flat artwork 1.5x; photos the same).
 FILTER_RADIUS = 0.6
+_RADIUS = contextvars.ContextVar("filter_radius", default=FILTER_RADIUS)
+
+
+def filter_radius() -> float:
+    """The prefilter's half width (px) that coverage uses here and now."""
+    return _RADIUS.get()
+
+
+@contextlib.contextmanager
+def prefilter(radius: float) -> Iterator[None]:
+    """Coverage computed inside the block uses a prefilter ``radius`` px (> 0) wide on either
+    side of an edge instead of ``FILTER_RADIUS``: an optimisation's choice for its canvas
+    (a photo's soft edges give paths more to follow through a wider band)."""
+    radius = float(radius)
+    if not radius > 0:
+        raise ValueError(f"the prefilter radius must be positive, got {radius}")
+    token = _RADIUS.set(radius)
+    try:
+        yield
+    finally:
+        _RADIUS.reset(token)
 
 
 @dataclass
@@ -158,7 +182,7 @@ def _enumerate(counts: torch.Tensor):
 
 
 class _Band(torch.autograd.Function):
-    """Coverage of band pixels, smoothstep((sign d + r) / 2r) with r = ``FILTER_RADIUS``, d the
+    """Coverage of band pixels, smoothstep((sign d + r) / 2r) with r = ``radius`` (px), d the
     pixel centre's distance to its edge from vertex ``first`` to vertex ``second`` (indices
     into ``vertices`` (E, 2)).
 
@@ -168,28 +192,28 @@ class _Band(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, vertices, first, second, px, py, sign):
+    def forward(ctx, vertices, first, second, px, py, sign, radius):
         a, b = vertices.index_select(0, first), vertices.index_select(0, second)
         ex, ey = (b - a).unbind(1)
         wx, wy = px - a[:, 0], py - a[:, 1]
         t = torch.addcmul(wx * ex, wy, ey).div_(torch.addcmul(ex * ex, ey, ey).clamp_min_(1e-12)).clamp_(0.0, 1.0)
         qx, qy = wx.addcmul_(t, ex, value=-1.0), wy.addcmul_(t, ey, value=-1.0)
         d = torch.addcmul(qx * qx, qy, qy).add_(1e-12).sqrt_()
-        s = (sign * d).add_(FILTER_RADIUS).mul_(0.5 / FILTER_RADIUS).clamp_(0.0, 1.0)
+        s = (sign * d).add_(radius).mul_(0.5 / radius).clamp_(0.0, 1.0)
         ctx.save_for_backward(first, second, t, qx.div_(d), qy.div_(d), s, sign)
-        ctx.vertices = vertices.shape
+        ctx.vertices, ctx.radius = vertices.shape, radius
         return s * s * (3.0 - 2.0 * s)
 
     @staticmethod
     def backward(ctx, grad):
         first, second, t, nx, ny, s, sign = ctx.saved_tensors
         # d smooth / d d = 6 s (1 - s) sign / 2r, which is 0 where s is clamped.
-        g = grad * s * (1.0 - s) * sign * (-3.0 / FILTER_RADIUS)
+        g = grad * s * (1.0 - s) * sign * (-3.0 / ctx.radius)
         n = torch.stack([nx, ny], 1) * g[:, None]
         out = n.new_zeros(ctx.vertices)
         out.index_add_(0, first, n * (1.0 - t)[:, None])
         out.index_add_(0, second, n * t[:, None])
-        return out, None, None, None, None, None
+        return out, None, None, None, None, None, None
 
 
 def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule: str = "nonzero",
@@ -219,7 +243,7 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
         big = torch.finfo(v.dtype).max
         lo = torch.full((num_paths, 2), big, dtype=v.dtype, device=device).scatter_reduce(0, path_of_vertex[:, None].expand(-1, 2), v, "amin")
         hi = torch.full((num_paths, 2), -big, dtype=v.dtype, device=device).scatter_reduce(0, path_of_vertex[:, None].expand(-1, 2), v, "amax")
-        reach = FILTER_RADIUS
+        reach = filter_radius()
         x0 = torch.floor(lo[:, 0] - reach).clamp(0, width).long()
         y0 = torch.floor(lo[:, 1] - reach).clamp(0, height).long()
         x1 = torch.ceil(hi[:, 0] + reach).clamp(0, width).long()
@@ -301,7 +325,7 @@ def coverage(points: Sequence[torch.Tensor], width: int, height: int, fill_rule:
         sign = torch.where(inside.index_select(0, band), 1.0, -1.0).to(v.dtype)
 
     # With gradients: the band pixels' coverage from their distance to their nearest edge.
-    smooth = _Band.apply(vertices, band_edge, following.index_select(0, band_edge), band_x, band_y, sign)
+    smooth = _Band.apply(vertices, band_edge, following.index_select(0, band_edge), band_x, band_y, sign, reach)
     # In place on a fresh tensor: autograd records it, and the buffer is not copied again.
     values = inside.to(v.dtype).index_put_((band,), smooth)
 

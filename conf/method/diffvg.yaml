@@ -10,6 +10,8 @@ optimize:
   lr_colours: ${visual.lr_colours}
   background: ${canvas.background}
   device: ${device}
+  filter_radius: ${raster.filter_radius}
+  filter_radius_photo: ${raster.filter_radius_photo}
 stages:
   load: {config: load}
   init_paths: {config: baselines.random_paths, inputs: {image: load}}

@@ -25,6 +25,8 @@ optimize:
   lr_colours: ${visual.lr_colours}
   background: ${canvas.background}
   device: ${device}
+  filter_radius: ${raster.filter_radius}
+  filter_radius_photo: ${raster.filter_radius_photo}
 empty:
   _target_: stages.baselines.RandomPaths
   num_paths: ${num_paths}

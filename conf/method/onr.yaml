@@ -17,6 +17,8 @@ optimize_all:
   lr_points: ${baselines.lr_points}
   background: ${canvas.background}
   device: ${device}
+  filter_radius: ${raster.filter_radius}
+  filter_radius_photo: ${raster.filter_radius_photo}
 reduce:
   _target_: stages.baselines.ReducePaths
   num_paths: ${num_paths}
@@ -30,6 +32,8 @@ optimize_kept:
   lr_points: ${baselines.lr_points}
   background: ${canvas.background}
   device: ${device}
+  filter_radius: ${raster.filter_radius}
+  filter_radius_photo: ${raster.filter_radius_photo}
 stages:
   load: {config: load}
   init_paths: {config: method.oversample, inputs: {image: load}}
