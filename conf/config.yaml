@@ -25,7 +25,7 @@ cache:
 
 raster:                     # the differentiable rasterizer's anti-aliasing, as the optimisation stages use it
   filter_radius: 0.6        # px of the canvas on either side of an edge: about a viewer's anti-aliasing of exact edges (null = the rasterizer's FILTER_RADIUS)
-  filter_radius_photo: 1.2  # ... on a photo: px at 512, scaled with the canvas side, never below filter_radius (null = filter_radius)
+  filter_radius_photo: 1.2  # ... on a photo: px from a 512 px canvas up, scaled with the side below (0.6 at 256), never below filter_radius (null = filter_radius)
 
 load:
   _target_: stages.load.LoadImage

@@ -28,17 +28,19 @@ def check_filter(radius: float | None, radius_photo: float | None, stage: str) -
 def prefilter_for(image: np.ndarray, radius: float | None, radius_photo: float | None, side: int | None = None):
     """The rasterizer's prefilter (``vector.raster.prefilter``) for an optimisation on
     ``image`` (RGB in [0, 1]): ``radius`` px of the canvas (None: the rasterizer's own
-    ``FILTER_RADIUS``) on flat artwork, whose exact edges
-    a viewer draws about that sharp; on a photo ``radius_photo`` px at 512, scaled with the
-    canvas's long side (``side`` px, default the image's), and never narrower than ``radius``.
-    A photo's edges are soft: at 512 px a band twice as wide gave paths more to follow (its
-    SVG drew 0.86-0.95x the MSE) where at 256 px it is the same 0.6 px as flat artwork's."""
+    ``FILTER_RADIUS``) on flat artwork, whose exact edges a viewer draws about that sharp;
+    on a photo ``radius_photo`` px from a 512 px canvas up, scaled with the canvas's long
+    side (``side`` px, default the image's) below 512, and never narrower than ``radius``.
+
+    A photo's edges are soft: at 512 px a band of 1.2 px gave paths more to follow than
+    0.6 (its SVG drew 0.86-0.95x the MSE), where at 256 px 0.6 is as good as any. At
+    1024 px, 2.4 px drew worse than 1.2 (astronaut 0.00604 against 0.00512) in 1.6x the time."""
     from stages.segment import flat_or
     from vector.raster import FILTER_RADIUS, prefilter
 
     radius = FILTER_RADIUS if radius is None else radius
     side = max(image.shape[:2]) if side is None else side
-    photo = radius if radius_photo is None else max(radius, radius_photo * side / REFERENCE_SIZE)
+    photo = radius if radius_photo is None else max(radius, radius_photo * min(side / REFERENCE_SIZE, 1.0))
     return prefilter(flat_or(image, photo, radius))
 
 

@@ -38,7 +38,7 @@ def test_refit_moves_an_edge_half_a_pixel_onto_the_image():
     assert all(torch.equal(a.points, b.points) for a, b in zip(Scene.from_arrays(untouched).paths, traced.paths))
 
 
-def test_the_prefilter_widens_with_the_canvas_on_photos_only():
+def test_the_prefilter_widens_with_the_canvas_up_to_512_px_on_photos_only():
     from stages.images import prefilter_for
     from vector.raster import filter_radius
 
@@ -50,7 +50,7 @@ def test_the_prefilter_widens_with_the_canvas_on_photos_only():
         with prefilter_for(image, 0.6, photo_radius, side):
             return filter_radius()
 
-    assert [radius(photo, side) for side in (128, 256, 512, 1024)] == pytest.approx([0.6, 0.6, 1.2, 2.4])
+    assert [radius(photo, side) for side in (128, 256, 384, 512, 1024)] == pytest.approx([0.6, 0.6, 0.9, 1.2, 1.2])
     assert radius(flat, 512) == radius(flat, 1024) == 0.6
     assert radius(photo, 512, None) == 0.6
     assert radius(photo, None) == 0.6  # the image's own side, 64 px
