@@ -78,6 +78,7 @@ def test_bad_image_exits_2_with_one_line(kind, tmp_path, filled_cache):
         (["canvas.size=-5"], "canvas.size"),
         (["num_paths=0"], "num_paths"),
         (["simplifier.lambdas=[-1]"], "lambdas"),
+        (["raster.filter_radius=0"], "filter_radius"),
     ],
 )
 def test_bad_option_exits_2(overrides, needle, tmp_path, cache_dir, image_file):
