@@ -45,10 +45,13 @@ which a designer would only have to delete (the overshoot, a few pixels, shows);
 every path, so an image that is done before the budget keeps no nearly invisible slivers
 (flat artwork keeps about a quarter of its paths, at some fidelity); ``none``, the paper.
 
-``skip_after_idle`` (not in the paper): a middle round whose clean-up kept less than this
-share of the paths it added shows that no error region is left that a path survives on;
-the remaining middle rounds, which would add and remove as many, are skipped and the last
-round follows. ``plateau_tolerance`` ends a round's steps once the loss stops falling.
+``skip_after_idle`` (not in the paper): a middle round after the first whose clean-up kept
+less than this share of the paths it added shows that no error region is left that a path
+survives on; the remaining middle rounds, which would add and remove as many, are skipped
+and the last round follows. Round 0 adds the most paths (``add_fraction`` of the whole
+budget less the structure), so its share falls with the budget for the same survivors:
+judged on it, a 256-path run of the lime skipped after round 0 (10 of 135 kept) where the
+128-path run went on (13 of 58), and drew worse with more paths. ``plateau_tolerance`` ends a round's steps once the loss stops falling.
 """
 from __future__ import annotations
 
@@ -566,7 +569,7 @@ class VisualRefinement(Stage):
                 removed = self.drop(scene, self.background_patches(scene))
                 removed += self.remove_invisible(scene, self.mostly_on_plain_background(scene))
             kept = len(scene) - len(before)
-            idle = blocks is None and not last and added > 0 and kept < self.skip_after_idle * added
+            idle = blocks is None and 0 < round_index and not last and added > 0 and kept < self.skip_after_idle * added
             history.append({"round": round_index, "added": added, "removed": removed, "merged": merged,
                             "paths": len(scene), "steps": steps, "cleanup_steps": len(losses) - steps,
                             "loss": round(losses[-1], 6) if losses else None})

@@ -187,7 +187,7 @@ def test_stage_two_uses_the_same_paths_at_128_256_and_512_px(tmp_path):
     assert set(counts.values()) == {40}, counts
 
 
-def test_middle_rounds_that_keep_nothing_skip_to_the_last(monkeypatch):
+def test_middle_rounds_after_the_first_that_keep_nothing_skip_to_the_last(monkeypatch):
     from vector.raster import render_scene
 
     scene = simple_scene()
@@ -209,6 +209,8 @@ def test_middle_rounds_that_keep_nothing_skip_to_the_last(monkeypatch):
 
     assert rounds(0.0) == ([0, 1, 2, 3, 4], rounds(0.0)[1])
     done, count = rounds(0.05)
-    assert done == [0, 4] and count > 1  # the last round still adds its paths
+    # Round 0 never decides it: with a larger budget it adds more and so keeps a smaller
+    # share of the same survivors.
+    assert done == [0, 1, 4] and count > 1  # the last round still adds its paths
     with pytest.raises(Exception, match="skip_after_idle"):
         VisualRefinement(num_paths=4, skip_after_idle=2)
