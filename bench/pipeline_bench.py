@@ -78,7 +78,7 @@ def main() -> None:
                 per_step = 1000.0 * seconds.get("visual", 0.0) / steps if steps else float("nan")
                 row = {"image": image, "num_paths": paths, "stage_seconds": {s: seconds.get(s) for s in STAGES},
                        "cold_s": round(cold, 2), "cached_s": round(cached, 2), "peak_mb": round(peak, 1),
-                       "mse": metrics["mse"], "svg_mse": metrics.get("svg_mse"), "psnr": metrics["psnr"], "ssim": metrics["ssim"],
+                       "mse": metrics["mse"], "svg_mse": metrics["svg_mse"], "psnr": metrics["psnr"], "ssim": metrics["ssim"],
                        "vec": metrics.get("vec"), "paths": metrics["num_paths"], "visual_steps": steps,
                        "visual_ms_per_step": round(per_step, 2)}
                 rows.append(row)

@@ -53,8 +53,9 @@ def main() -> None:
         env = dict(os.environ, LAYERVEC_CACHE_DIR=str(Path(scratch) / "cache"))
         for image in args.images:
             source = REPO / "data" / f"{image}.png"
-            target = fit_canvas(decode(source), small).astype(np.float64)
-            drawn_height, drawn_width = fit_canvas(decode(source), large).shape[:2]
+            decoded = decode(source)
+            target = fit_canvas(decoded, small).astype(np.float64)
+            drawn_height, drawn_width = fit_canvas(decoded, large).shape[:2]
             row = {"image": image}
             for size in (small, large):
                 out = Path(scratch) / f"{image}-{size}"

@@ -41,7 +41,8 @@ def prefilter_for(image: np.ndarray, radius: float | None, radius_photo: float |
     radius = FILTER_RADIUS if radius is None else radius
     side = max(image.shape[:2]) if side is None else side
     photo = radius if radius_photo is None else max(radius, radius_photo * min(side / REFERENCE_SIZE, 1.0))
-    return prefilter(flat_or(image, photo, radius))
+    # Whether the image is flat matters only where the two differ (above 256 px by default).
+    return prefilter(radius if photo == radius else flat_or(image, photo, radius))
 
 
 def save_png(image: np.ndarray, path: Path) -> None:
