@@ -55,7 +55,7 @@ class ColourFit(Stage):
     def run(self, scene: dict, image: dict) -> dict:
         from vector.raster import render_layers
         from vector.scene import Scene
-        from vector.svg import to_svg
+        from vector.svg import split_backdrop, to_svg
 
         picture = image["image"]
         scene = Scene.from_arrays(scene)
@@ -65,7 +65,7 @@ class ColourFit(Stage):
             self.fit(scene, picture, quantised, labels, palette)
         scene.freeze()
         upto = np.stack([r.numpy() for r in render_layers(scene)]).astype(np.float32)
-        return {**scene.to_arrays(), "quantised": quantised, "structure.svg": to_svg(scene), "upto": upto}
+        return {**scene.to_arrays(), "quantised": quantised, "structure.svg": to_svg(*split_backdrop(scene)), "upto": upto}
 
     def report(self, artifact: dict, run_dir: Path) -> dict:
         (run_dir / "structure.svg").write_text(artifact["structure.svg"], encoding="utf-8")

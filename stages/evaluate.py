@@ -85,19 +85,21 @@ def lod_figures(renders: dict[str, np.ndarray], target: np.ndarray) -> dict:
 
 
 def background_repaints(scene, masks: np.ndarray, target: np.ndarray, tolerance: float = 0.1) -> int | None:
-    """How many paths after the first redraw the plain background in front of it: paths of
-    the background's colour (RGB distance <= ``tolerance``) with at least half their
+    """How many paths redraw the plain background in front of the background layer: paths
+    of the background's colour (RGB distance <= ``tolerance``) with at least half their
     coverage (``masks``, boolean (P, H, W)) on the input's plain background (the border's
-    colour connected to the border). None when the input has no plain background."""
+    colour connected to the border). A first path covering the whole canvas is the
+    background drawn as a path, not a repaint. None when the input has no plain background."""
     from stages.images import draws_background_again, plain_background
 
     plain = plain_background(target, tolerance)
     if not plain.any():
         return None
-    if len(scene) < 2:
+    first = 1 if len(scene) and masks[0].all() else 0
+    if len(scene) <= first:
         return 0
-    fills = np.stack([p.fill.numpy() for p in scene.paths[1:]])
-    return int(draws_background_again(fills, masks[1:], plain, target[plain].mean(0), tolerance).sum())
+    fills = np.stack([p.fill.numpy() for p in scene.paths[first:]])
+    return int(draws_background_again(fills, masks[first:], plain, target[plain].mean(0), tolerance).sum())
 
 
 def click_point(visible: np.ndarray) -> tuple[float, float] | None:

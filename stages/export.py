@@ -94,19 +94,21 @@ class ExportSvg(Stage):
 
         from vector.raster import render_layers, render_scene
         from vector.scene import Scene
-        from vector.svg import from_svg, to_svg
+        from vector.svg import from_svg, split_backdrop, to_svg
 
         scene = Scene.from_arrays(scene)
         if self.size == "input" and "source_shape" in image:
             height, width = (int(v) for v in image["source_shape"])
             scene.display = (width, height)
-        written = to_svg(scene, self.background, self.fill_rule)
+        scene, background = split_backdrop(scene, self.background, self.fill_rule)
+        written = to_svg(scene, background, self.fill_rule)
         back, _, _ = from_svg(written)
         with torch.no_grad():
-            final = render_scene(back, self.background, self.fill_rule).numpy()
-            upto = np.stack([r.numpy() for r in render_layers(back, self.background, self.fill_rule)])
+            final = render_scene(back, background, self.fill_rule).numpy()
+            upto = np.stack([r.numpy() for r in render_layers(back, background, self.fill_rule)] or [final])
         roles = [p.role for p in back.paths]
-        counts = [sum(p.layer <= layer for p in back.paths) for layer in back.layers()]
+        # A plain image is its background alone: one frame, of no path.
+        counts = [sum(p.layer <= layer for p in back.paths) for layer in back.layers()] or [0]
         return {
             "paths_upto": counts,
             "final.svg": written,

@@ -184,7 +184,8 @@ def test_stage_two_uses_the_same_paths_at_128_256_and_512_px(tmp_path):
     Image.fromarray(_discs(512)).save(path)
     counts = {size: run_pipeline(tmp_path / str(size), tmp_path / "cache", f"input={path}", *FAST,
                                  f"canvas.size={size}", "num_paths=40")["num_paths"] for size in (128, 256, 512)}
-    assert set(counts.values()) == {40}, counts
+    # The budget's background path is written as the SVG's background layer.
+    assert set(counts.values()) == {39}, counts
 
 
 def test_middle_rounds_after_the_first_that_keep_nothing_skip_to_the_last(monkeypatch):

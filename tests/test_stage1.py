@@ -311,11 +311,12 @@ def test_structure_iterations_recompute_structure_and_colour_only(tmp_path, imag
 
 
 def _valid_svg(run_dir, num_paths):
-    scene, _, _ = from_svg((run_dir / "structure.svg").read_text())
-    assert 1 <= len(scene) <= num_paths // 2
+    """The structure SVG's scene and background; the background path is its background layer."""
+    scene, background, _ = from_svg((run_dir / "structure.svg").read_text())
+    assert len(scene) <= num_paths // 2 - 1
     for path in scene.paths:
         assert path.num_segments >= 3 and torch.isfinite(path.points).all()
-    return scene
+    return scene, background
 
 
 @pytest.mark.parametrize("kind", ["flat", "tiny_regions", "holes_and_pieces"])
@@ -335,9 +336,12 @@ def test_awkward_images_give_a_valid_structure_svg(kind, tmp_path):
     Image.fromarray(pixels).save(path)
     metrics = run_pipeline(tmp_path / "run", tmp_path / "cache", f"input={path}", *FAST, "canvas.size=64",
                            "num_paths=16")
-    _valid_svg(tmp_path / "run", 16)
-    if kind == "flat":
+    scene, background = _valid_svg(tmp_path / "run", 16)
+    if kind == "flat":  # the background alone, in the image's colour
         assert metrics["structure_paths"] == 1 and metrics["structure_layers"] == 1
+        assert len(scene) == 0 and np.allclose(background, 120 / 255, atol=2 / 255)
+    else:
+        assert len(scene) >= 1
     assert metrics["structure_layers"] <= 8
     ET.fromstring((tmp_path / "run" / "structure.svg").read_text())
 

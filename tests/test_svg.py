@@ -138,3 +138,23 @@ def test_holes_and_translations_survive_a_round_trip():
     assert back.paths[0].contours == [4, 4]
     assert torch.allclose(back.paths[0].points, scene.paths[0].points, atol=1e-3)
     assert torch.allclose(render_scene(back, fill_rule=rule), image, atol=1e-6)
+
+
+def test_a_backmost_opaque_path_over_the_whole_canvas_is_written_as_the_background_layer():
+    from vector.svg import split_backdrop
+
+    scene = random_scene(4, 32, seed=3)
+    scene.insert(0, square(-1, -1, 34), torch.tensor([0.2, 0.5, 0.3, 1.0]))
+    scene.display = (64, 64)
+    before = render_scene(scene).numpy()
+    rest, background = split_backdrop(scene)
+    assert len(rest) == 4 and rest.display == (64, 64)
+    assert np.allclose(background, (0.2, 0.5, 0.3))
+    back, read_background, _ = from_svg(to_svg(rest, background))
+    assert len(back) == 4 and np.allclose(read_background, background, atol=1 / 255)
+    assert np.abs(render_scene(back, read_background).numpy() - before).max() < 1e-2
+    # Translucent, or a pixel short of the canvas: a path like the others.
+    for points, alpha in ((square(-1, -1, 34), 0.9), (square(-1, -1, 32), 1.0)):
+        scene.paths[0].points, scene.paths[0].fill[3] = points, alpha
+        kept, colour = split_backdrop(scene, (1.0, 1.0, 1.0))
+        assert len(kept) == 5 and colour == (1.0, 1.0, 1.0)

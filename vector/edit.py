@@ -80,15 +80,16 @@ def select_object(scene: Scene, anchor: int, inside: float = INSIDE, masks: np.n
 def same_fill(scene: Scene, chosen: list[int], inside: float = INSIDE, masks: np.ndarray | None = None,
               nested: bool = False) -> list[int]:
     """``chosen`` (an object, anchored at its first index) with the objects of every other
-    structure path of the anchor's colour (within ``SAME_COLOUR``) but the background path,
-    back to front. An object anchored at a detail path is returned as it is."""
+    structure path of the anchor's colour (within ``SAME_COLOUR``) but a path covering the
+    whole canvas (a background drawn as a path), back to front. An object anchored at a
+    detail path is returned as it is."""
     if not chosen or scene.paths[chosen[0]].role != "structure":
         return chosen
     masks = scene_masks(scene) if masks is None else masks
     colour = scene.paths[chosen[0]].fill[:3]
     found = set(chosen)
-    for index, path in enumerate(scene.paths[1:], start=1):
-        if index not in found and path.role == "structure" \
+    for index, path in enumerate(scene.paths):
+        if index not in found and path.role == "structure" and not masks[index].all() \
                 and float(torch.linalg.vector_norm(path.fill[:3] - colour)) <= SAME_COLOUR:
             found.update(select_object(scene, index, inside, masks, nested))
     return sorted(found)

@@ -56,6 +56,30 @@ def layer_label(scene: Scene, layer: int) -> str:
     return "visual detail" if roles == {"visual"} else f"structure {layer}"
 
 
+def split_backdrop(scene: Scene, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero") -> tuple[Scene, tuple]:
+    """(the scene without its backdrop path, the background RGB in [0, 1] to write).
+
+    The backdrop path is a back-most opaque path that covers every pixel of the canvas
+    fully (the method's background path, the canvas mask's shape). It is the background,
+    not a shape: written as its own path it would draw over an identical background layer,
+    count as an object that every other object touches, and a designer would find two
+    background layers. Its colour goes on the background layer instead; the picture is the
+    same. Any other scene is returned as it is, with ``background``.
+    """
+    from vector.raster import scene_coverage
+
+    if not len(scene) or float(scene.paths[0].fill[3]) < 1.0 - 1e-3:
+        return scene, background
+    first = scene.paths[0]
+    with torch.no_grad():
+        cover = scene_coverage(Scene(scene.width, scene.height, [first]), fill_rule).dense(0)
+    if float(cover.min()) < 1.0 - 1e-3:
+        return scene, background
+    rest = scene.select(lambda path: path is not first)
+    rest.display = scene.display
+    return rest, tuple(float(c) for c in first.fill[:3].detach().cpu())
+
+
 def to_svg(scene: Scene, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero") -> str:
     """The scene as SVG text. ``background`` RGB in [0, 1] (or None for transparent)."""
     shown_width, shown_height = scene.display or (scene.width, scene.height)
