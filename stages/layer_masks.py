@@ -35,6 +35,14 @@ drew over the background, a strip along the shape's edge that its own path alrea
 traced into a structure path that fits it badly (its IoU with the strip is often under
 0.3) and that Stage II cannot move.
 
+With ``behind_outline`` (px at 512; null = off, the paper), on flat artwork a mask on the
+outline of the mask it lies in (a roof on a house's silhouette: a coarse level merged the
+wall with its neighbours) is cut out of that container but for a band of that width along
+their shared edge (``outline_parts``): the container's path becomes the shape its visible
+pixels are, overlapping the part by the band so no crack opens. Parts inside a container
+(an eye in a face), parts that would cut it apart (the bars across a mouth) and small ones
+(a highlight on the edge) leave it whole, completed behind them.
+
 All placed masks are kept here; ``select_structure`` (used by the path initialisation)
 applies the structure budget, so that a sweep over ``num_paths`` reuses this stage.
 Output artifact: ``masks`` (bit-packed, back to front), ``mask_layer``, ``mask_level``,
@@ -62,6 +70,26 @@ PIECE_INSIDE = 0.95
 # pixels, as the colour stage's flat_min_visible has it. A sheep's silhouette shows its
 # outline, 22 % of it.
 MIN_SHOWN = 0.1
+# A part lies on its container's outline when this share of its edge pixels touch pixels
+# outside the container (a roof's upper edge is a third of its edge).
+OUTLINE_SHARE = 0.2
+# ... and is one of the objects a coarse level merged its container with when it holds at
+# least this share of the container's pixels.
+PART_SHARE = 0.05
+# A container that cutting its outline's parts would leave with less than this share of its
+# pixels was the sum of its parts (a silhouette under a wall and a roof): it is kept whole.
+MIN_REMAINDER = 0.25
+# The pieces of a cut container that count (and stay): a smaller one is a crumb left between parts.
+PIECE_SHARE = 0.05
+
+
+def _pieces(mask: np.ndarray) -> list[np.ndarray]:
+    """The 8-connected pieces of a boolean mask holding at least ``PIECE_SHARE`` of its pixels."""
+    from scipy import ndimage
+
+    labels, count = ndimage.label(mask, np.ones((3, 3), bool))
+    sizes = np.bincount(labels.ravel(), minlength=count + 1)[1:]
+    return [labels == k + 1 for k in np.flatnonzero(sizes >= PIECE_SHARE * max(int(sizes.sum()), 1))]
 
 
 def inscribed_radius(mask: np.ndarray) -> float:
@@ -79,7 +107,8 @@ class LayerMasks(Stage):
 
     def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5,
                  plain_background: float | None = None, background_share: float = 0.8,
-                 same_colour: float | None = None, min_area: float = 0.0, rim_radius: float = 0.0):
+                 same_colour: float | None = None, min_area: float = 0.0, rim_radius: float = 0.0,
+                 behind_outline: float | None = None):
         for name, value in (("plain_background", plain_background), ("same_colour", same_colour)):
             if value is not None and value <= 0:
                 raise UserError(f"layer_masks.{name} must be > 0 (an RGB distance) or null, got {value!r}")
@@ -90,6 +119,9 @@ class LayerMasks(Stage):
         if rim_radius < 0:
             raise UserError(f"layer_masks.rim_radius must be >= 0 (px at 512), got {rim_radius!r}")
         self.rim_radius = float(rim_radius)
+        if behind_outline is not None and behind_outline < 0:
+            raise UserError(f"layer_masks.behind_outline must be >= 0 (px at 512) or null, got {behind_outline!r}")
+        self.behind_outline = None if behind_outline is None else float(behind_outline)
         self.plain_background = None if plain_background is None else float(plain_background)
         for name, value in (("duplicate_iou", duplicate_iou), ("swallow_fraction", swallow_fraction),
                             ("inside_fraction", inside_fraction), ("background_share", background_share)):
@@ -207,6 +239,55 @@ class LayerMasks(Stage):
                 found[int(k)] = best
         return found
 
+    @staticmethod
+    def outline_parts(kept: list[np.ndarray], container: list[int], skip: set[int], margin: float) -> dict[int, np.ndarray]:
+        """What the containers keep of themselves behind the parts on their outline.
+
+        ``kept``: the placed masks back to front; ``container[k]``: the index of the
+        front-most mask mask k lies inside, -1 for none; masks in ``skip`` take no part;
+        ``margin``: px a container still reaches behind such a part. A part on its
+        container's outline (``OUTLINE_SHARE`` of its edge pixels next to pixels outside the
+        container: a roof on a house's silhouette, an ear's bracket) is cut out of the
+        container but for ``margin`` px along their shared edge. A coarse level filled a
+        silhouette in with its neighbours; completed behind such a part, the container's path is
+        that silhouette, not the shape its visible pixels are (the wall), and reaches into
+        the part's object. Parts inside the container (an eye in a face) leave it whole: what
+        it hides behind them is what layers complete. A container left under
+        ``MIN_REMAINDER`` of its pixels stays as it was (it was the sum of its parts). Returns
+        {container index: its new mask}.
+        """
+        from scipy import ndimage
+
+        cross = ndimage.generate_binary_structure(2, 1)
+        cuts: dict[int, np.ndarray] = {}
+        for k, outer in enumerate(container):
+            if outer < 0 or k in skip or outer in skip:
+                continue
+            part, whole = kept[k], kept[outer]
+            if np.count_nonzero(part) < PART_SHARE * np.count_nonzero(whole):
+                continue  # a highlight on the edge, not a neighbouring object that a coarse level merged in
+            edge = part & ~ndimage.binary_erosion(part, cross, border_value=1)
+            beside = edge & ndimage.binary_dilation(~whole, cross)
+            if not edge.any() or np.count_nonzero(beside) < OUTLINE_SHARE * np.count_nonzero(edge):
+                continue
+            # The part less a band of ``margin`` px along the rest of the container, so that
+            # the two paths overlap there and no crack opens between them.
+            rest = whole & ~part
+            far = ndimage.distance_transform_edt(~rest) > max(margin, 0.5)
+            cut = cuts.get(outer, np.zeros_like(whole)) | (part & far)
+            # A part that the cut would break its container apart with crosses it (the bars
+            # across a mouth): it is drawn over the container, which stays whole under it.
+            if len(_pieces(whole & ~cut)) <= len(_pieces(whole)):
+                cuts[outer] = cut
+        trimmed = {}
+        for outer, cut in cuts.items():
+            # What the cut leaves of the container but its pieces (crumbs between two parts)
+            pieces = _pieces(kept[outer] & ~cut)
+            remainder = np.any(pieces, axis=0) if pieces else np.zeros_like(cut)
+            if np.count_nonzero(remainder) >= MIN_REMAINDER * np.count_nonzero(kept[outer]):
+                trimmed[outer] = remainder
+        return trimmed
+
     def run(self, masks: dict, image: dict | None = None) -> dict:
         stack = load_masks(masks)
         levels = masks["mask_level"]
@@ -261,6 +342,12 @@ class LayerMasks(Stage):
                 for k, owner in self.rims(placed_masks, colours, image["image"], rim, drop).items():
                     stack[order[owner][1]] |= stack[order[k][1]]
                     drop.add(k)
+            if self.behind_outline is not None:
+                placed_masks = [stack[index] for _, index in order]
+                outer = [position.get(inside_of[index], -1) for _, index in order]
+                for k, remainder in self.outline_parts(placed_masks, outer, drop,
+                                                       self.behind_outline * length_scale(plain)).items():
+                    stack[order[k][1]] = remainder
             order = [entry for k, entry in enumerate(order) if k not in drop]
         kept = [np.ones((height, width), bool)] + [stack[index] for _, index in order]
         return {

@@ -387,3 +387,27 @@ def test_a_mask_of_the_colour_its_container_shows_is_a_piece_of_it():
     grain = np.random.default_rng(0).normal(0, 0.01, image.shape).astype(np.float32)
     photo = load_masks(LayerMasks(same_colour=0.1).run(masks=masks, image={"image": np.clip(image + grain, 0, 1)}))
     assert len(photo) == 7  # not flat artwork: a region of one median colour may still be a part
+
+
+def test_a_shape_is_not_completed_behind_a_part_on_its_outline():
+    """A house's silhouette (a coarse level's wall and roof together) under its roof and a
+    window; a mouth with two bars across it. The silhouette keeps the band of ``behind_outline``
+    under the roof and all of the window; the bars would cut the mouth in three: it stays whole."""
+    image = np.full((SIZE, SIZE, 3), 0.9, np.float32)
+    walls, roof, window = box(30, 8, 60, 40), box(20, 4, 30, 44), box(40, 16, 48, 24)
+    mouth, bars = box(8, 44, 20, 62), box(8, 50, 20, 52) | box(8, 56, 20, 58)
+    image[walls], image[roof], image[window] = (0.8, 0.7, 0.3), (0.6, 0.2, 0.1), (0.2, 0.4, 0.9)
+    image[mouth], image[bars] = (0.5, 0.5, 0.5), (0.1, 0.1, 0.1)
+    silhouette = walls | roof
+    masks = segmented([silhouette, mouth, roof, window, bars], [2, 2, 1, 1, 1])
+    scale = SIZE / 512
+    drawn = load_masks(LayerMasks(same_colour=0.1, behind_outline=2 / scale).run(masks=masks, image={"image": image}))
+    from scipy import ndimage
+
+    behind = drawn[1] & ~walls  # what the silhouette keeps of the roof: a band 2 px wide along the walls
+    assert (drawn[1] & walls).sum() == walls.sum() and (behind & ~roof).sum() == 0
+    assert box(28, 8, 30, 40).sum() <= behind.sum() and ndimage.distance_transform_edt(~walls)[behind].max() <= 2
+    assert np.array_equal(drawn[2], mouth)
+    assert [m.sum() for m in drawn[3:]] == [roof.sum(), window.sum(), bars.sum()]
+    paper = load_masks(LayerMasks(same_colour=0.1).run(masks=masks, image={"image": image}))
+    assert np.array_equal(paper[1], silhouette)
