@@ -252,7 +252,8 @@ class LayerMasks(Stage):
         silhouette in with its neighbours; completed behind such a part, the container's path is
         that silhouette, not the shape its visible pixels are (the wall), and reaches into
         the part's object. Parts inside the container (an eye in a face) leave it whole: what
-        it hides behind them is what layers complete. A container left under
+        it hides behind them is what layers complete; so do parts under ``PART_SHARE`` of it
+        and parts that would cut it in pieces. A container left under
         ``MIN_REMAINDER`` of its pixels stays as it was (it was the sum of its parts). Returns
         {container index: its new mask}.
         """
@@ -260,6 +261,7 @@ class LayerMasks(Stage):
 
         cross = ndimage.generate_binary_structure(2, 1)
         cuts: dict[int, np.ndarray] = {}
+        whole_pieces: dict[int, int] = {}
         for k, outer in enumerate(container):
             if outer < 0 or k in skip or outer in skip:
                 continue
@@ -277,11 +279,13 @@ class LayerMasks(Stage):
             cut = cuts.get(outer, np.zeros_like(whole)) | (part & far)
             # A part that the cut would break its container apart with crosses it (the bars
             # across a mouth): it is drawn over the container, which stays whole under it.
-            if len(_pieces(whole & ~cut)) <= len(_pieces(whole)):
+            if outer not in whole_pieces:
+                whole_pieces[outer] = len(_pieces(whole))
+            if len(_pieces(whole & ~cut)) <= whole_pieces[outer]:
                 cuts[outer] = cut
         trimmed = {}
         for outer, cut in cuts.items():
-            # What the cut leaves of the container but its pieces (crumbs between two parts)
+            # What the cut leaves of the container, less the crumbs it leaves between two parts.
             pieces = _pieces(kept[outer] & ~cut)
             remainder = np.any(pieces, axis=0) if pieces else np.zeros_like(cut)
             if np.count_nonzero(remainder) >= MIN_REMAINDER * np.count_nonzero(kept[outer]):
