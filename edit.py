@@ -8,7 +8,9 @@
 
 Points are in the SVG's pixel coordinates. The object is the front-most structure path
 under the point (or the path ``--id``) and every path in front of it lying at least 85 %
-inside it. Edits keep the layer groups and the path ids. Errors: one line, status 2.
+inside it; where no path covers the point, the background layer (``select`` prints
+``background``, ``recolor`` recolours it). Edits keep the layer groups and the path ids.
+Errors: one line, status 2.
 """
 from __future__ import annotations
 
@@ -53,7 +55,8 @@ def _load(path: Path):
     return scene, background, rule
 
 
-def _object(scene, args, rule):
+def _object(scene, args, rule, background=None):
+    """The indices of the object chosen by ``--id`` or ``--at``; [] for the background layer."""
     from vector.edit import object_at, same_fill, select_object
     from vector.raster import scene_masks
 
@@ -70,7 +73,7 @@ def _object(scene, args, rule):
             chosen = object_at(scene, *args.at, masks=masks, nested=args.nested)
         except ValueError as error:
             raise EditError(str(error)) from None
-        if not chosen:
+        if not chosen and (background is None or args.same_fill):
             raise EditError(f"no path covers the point {args.at[0]:g},{args.at[1]:g}")
     return same_fill(scene, chosen, masks=masks, nested=args.nested) if args.same_fill else chosen
 
@@ -109,15 +112,20 @@ def main(argv=None) -> int:
     try:
         scene, background, rule = _load(args.svg)
         if args.command == "select":
-            print(" ".join(str(scene.paths[k].id) for k in _object(scene, args, rule)))
+            chosen = _object(scene, args, rule, background)
+            print(" ".join(str(scene.paths[k].id) for k in chosen) if chosen else "background")
         elif args.command == "recolor":
-            from vector.edit import recolour
+            from vector.edit import recolour, shift_colour
 
             if not all(map(math.isfinite, (args.hue, args.saturation, args.lightness))):
                 raise EditError("--hue, --saturation and --lightness must be finite numbers")
             if args.saturation < 0 or not -1 <= args.lightness <= 1:
                 raise EditError("--saturation must be >= 0 and --lightness in [-1, 1]")
-            recolour(scene, _object(scene, args, rule), args.hue, args.saturation, args.lightness)
+            chosen = _object(scene, args, rule, background)
+            if chosen:
+                recolour(scene, chosen, args.hue, args.saturation, args.lightness)
+            else:
+                background = tuple(shift_colour(background, args.hue, args.saturation, args.lightness))
             _write(scene, background, rule, args.out)
         else:
             from vector.edit import first_layers, first_paths

@@ -12,7 +12,7 @@ import torch
 
 from conftest import FAST, REPO, run_pipeline
 from shapes import disc, square
-from vector.edit import (first_layers, first_paths, object_at, oklch_to_srgb, path_at, recolour, same_fill,
+from vector.edit import (first_layers, first_paths, object_at, oklch_to_srgb, path_at, recolour, same_fill, shift_colour,
                          select_object, srgb_to_oklch)
 from vector.raster import render_layers, render_scene, scene_masks
 from vector.scene import Scene
@@ -155,6 +155,20 @@ def test_cli_recolor_and_lod_keep_groups_and_ids(tmp_path):
     lod = tmp_path / "lod.svg"
     assert edit("lod", source, "--layers", "2", "-o", lod).returncode == 0
     assert len(from_svg(lod.read_text())[0]) == 3
+
+
+def test_cli_recolor_on_the_background_recolours_the_background_layer(tmp_path):
+    scene = object_scene().select(lambda path: path.id != 0)  # its background is the background layer
+    source = tmp_path / "scene.svg"
+    source.write_text(to_svg(scene, background=(0.9, 0.3, 0.3)))
+    assert edit("select", source, "--at", "62.5,62.5").stdout.split() == ["background"]
+    out = tmp_path / "recoloured.svg"
+    assert edit("recolor", source, "--at", "62.5,62.5", "--hue", "120", "-o", out).returncode == 0
+    edited, background, _ = from_svg(out.read_text())
+    before, written, _ = from_svg(source.read_text())
+    assert all(torch.equal(p.fill, q.fill) for p, q in zip(edited.paths, before.paths))
+    assert np.allclose(background, shift_colour(written, 120), atol=1 / 255)
+    assert np.abs(np.subtract(background, written)).max() > 0.2
 
 
 def test_cli_select_nested(tmp_path):

@@ -150,6 +150,14 @@ def oklch_to_srgb(lch) -> np.ndarray:
     return _to_srgb(linear)
 
 
+def shift_colour(rgb, hue: float = 0.0, saturation: float = 1.0, lightness: float = 0.0) -> np.ndarray:
+    """sRGB (3,) in [0, 1] with its hue rotated by ``hue`` degrees, its chroma scaled by
+    ``saturation`` and ``lightness`` (OKLab L, [-1, 1]) added, in OKLCh."""
+    lch = srgb_to_oklch(np.asarray(rgb, np.float64))
+    lch = np.array([np.clip(lch[0] + lightness, 0, 1), lch[1] * saturation, (lch[2] + hue) % 360])
+    return oklch_to_srgb(lch)
+
+
 def recolour(scene: Scene, indices: list[int], hue: float = 0.0, saturation: float = 1.0,
              lightness: float = 0.0) -> None:
     """Rotate the hue of the chosen paths by ``hue`` degrees, scale their chroma by
@@ -157,9 +165,8 @@ def recolour(scene: Scene, indices: list[int], hue: float = 0.0, saturation: flo
     lightness relative to one another is kept. Alpha is unchanged."""
     for index in indices:
         path = scene.paths[index]
-        lch = srgb_to_oklch(path.fill[:3].numpy())
-        lch = np.array([np.clip(lch[0] + lightness, 0, 1), lch[1] * saturation, (lch[2] + hue) % 360])
-        path.fill = torch.tensor([*oklch_to_srgb(lch), float(path.fill[3])], dtype=torch.float32)
+        path.fill = torch.tensor([*shift_colour(path.fill[:3].numpy(), hue, saturation, lightness), float(path.fill[3])],
+                                 dtype=torch.float32)
 
 
 def first_layers(scene: Scene, count: int) -> Scene:
