@@ -338,18 +338,17 @@ class LayerMasks(Stage):
         order = [(layer, index) for layer, indices in enumerate(members) for index in indices if index >= 0]
         if self.same_colour is not None and image is not None and order and is_flat(image["image"]):
             position = {index: k for k, (_, index) in enumerate(order)}
+            # Views into the stack: a rim joined to its shape below is in the shape's mask here too.
             placed_masks = [stack[index] for _, index in order]
+            container = [position.get(inside_of[index], -1) for _, index in order]
             colours = self.shown_colours(placed_masks, [layer for layer, _ in order], image["image"])
-            drop = self.pieces(placed_masks, colours, [position.get(inside_of[index], -1) for _, index in order],
-                               image["image"])
+            drop = self.pieces(placed_masks, colours, container, image["image"])
             if rim:
                 for k, owner in self.rims(placed_masks, colours, image["image"], rim, drop).items():
                     stack[order[owner][1]] |= stack[order[k][1]]
                     drop.add(k)
             if self.behind_outline is not None:
-                placed_masks = [stack[index] for _, index in order]
-                outer = [position.get(inside_of[index], -1) for _, index in order]
-                for k, remainder in self.outline_parts(placed_masks, outer, drop,
+                for k, remainder in self.outline_parts(placed_masks, container, drop,
                                                        self.behind_outline * length_scale(plain)).items():
                     stack[order[k][1]] = remainder
             order = [entry for k, entry in enumerate(order) if k not in drop]
