@@ -15,7 +15,8 @@ cache is the usual one, so a second call only re-reports.
 It also prints VeC of each source SVG itself, its top-level elements taken as the paths:
 what a drawing whose paths are exactly the objects scores. A shape behind the objects in
 front of it (a face behind its eyes) interacts with them and lies in none, so this is far
-below 1 and a result made of many small paths can score above it.
+below 1 and a result made of many small paths can score above it. VeC's misses are
+counted by kind (``stages.evaluate.vec_misses``) for every method and for the sources.
 """
 from __future__ import annotations
 
@@ -42,17 +43,19 @@ def vector_images(folder: Path) -> list[str]:
     return sorted(p.stem for p in folder.glob("*.png") if p.with_suffix(".svg").is_file())
 
 
-def source_vec(svg_text: str, width: int, height: int, inside: float, touch: float, min_share: float) -> float:
+def source_vec(svg_text: str, width: int, height: int, inside: float, touch: float,
+               min_share: float) -> tuple[float, dict]:
     """VeC of a source SVG's own top-level elements as paths, against themselves as the
-    objects (those of at least ``min_share`` of the canvas), as ``Evaluate`` scores a result."""
+    objects (those of at least ``min_share`` of the canvas), as ``Evaluate`` scores a
+    result, and its misses by kind (``vec_misses``)."""
     import numpy as np
 
-    from stages.evaluate import vector_compactness
+    from stages.evaluate import vec_misses, vector_compactness
     from stages.objects import object_masks
 
     masks = object_masks(svg_text, width, height)
-    scores = vector_compactness(masks, masks[masks.reshape(len(masks), -1).mean(1) >= min_share], inside, touch)
-    return float(np.nanmean(scores))
+    objects = masks[masks.reshape(len(masks), -1).mean(1) >= min_share]
+    return float(np.nanmean(vector_compactness(masks, objects, inside, touch))), vec_misses(masks, objects, inside, touch)
 
 
 def mean(values) -> float | None:
@@ -124,13 +127,25 @@ def main() -> None:
                   + f" | {seconds:.1f} |")
     from stages.load import decode, fit_canvas
 
-    evaluation, truth = cfg.evaluation.metrics, []
+    evaluation, truth, truth_misses = cfg.evaluation.metrics, [], []
     for name in images:
         height, width = fit_canvas(decode(folder / f"{name}.png"), args.size).shape[:2]
-        truth.append(source_vec((folder / f"{name}.svg").read_text(encoding="utf-8"), width, height,
-                                evaluation.vec_inside, evaluation.vec_touch, evaluation.vec_min_share))
+        vec, misses = source_vec((folder / f"{name}.svg").read_text(encoding="utf-8"), width, height,
+                                 evaluation.vec_inside, evaluation.vec_touch, evaluation.vec_min_share)
+        truth.append(vec)
+        truth_misses.append(misses)
     print(f"\nVeC of the source SVGs themselves (their objects as the paths): {show(mean(truth))} ("
           + ", ".join(f"{name} {value:.2f}" for name, value in zip(images, truth)) + ")")
+    print("\nVeC's misses per image by kind (stages.evaluate.vec_misses): a path across the objects' borders, "
+          "one lying in another object that overlaps this one, a sliver of a few pixels")
+    print("| method | N | across | overlap | sliver |")
+    print("|---|---|---|---|---|")
+    kinds = ("across", "overlap", "sliver")
+    for method in args.methods:
+        for paths in args.paths:
+            rows = [m["vec_misses"] for (me, p, _), m in results.items() if me == method and p == paths]
+            print(f"| {method} | {paths} | " + " | ".join(f"{mean([r[k] for r in rows]):.1f}" for k in kinds) + " |")
+    print("| source SVG | - | " + " | ".join(f"{mean([r[k] for r in truth_misses]):.1f}" for k in kinds) + " |")
     if "layered" in args.methods and 128 in args.paths:
         ours = means[("layered", 128)]
         print("\nTargets (layered, N=128):")
@@ -138,7 +153,7 @@ def main() -> None:
               f"select_precision >= 0.90: {show(ours['select_precision'])}; VeC >= 0.80: {show(ours['vec'])}")
         if ("live", 128) in means:
             live = means[("live", 128)]
-            print(f"  VeC >= 1.3 x LIVE's ({show(live['vec'])}): {show(ours['vec'])}; "
+            print(f"  VeC >= 1.3 x LIVE's ({show(live['vec'])}): {show(ours['vec'])} ({ours['vec'] / live['vec']:.3f} x); "
                   f"lod_mse_25 <= LIVE's ({show(live['lod_mse_25'])}): {show(ours['lod_mse_25'])}")
         if ("vtracer", 128) in means:
             print(f"  lod_mse_25 <= 0.5 x VTracer's ({show(means[('vtracer', 128)]['lod_mse_25'])}): {show(ours['lod_mse_25'])}")

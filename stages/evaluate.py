@@ -8,6 +8,7 @@
   the share of the paths interacting with it (more than ``vec_touch`` of the path's area
   inside it, so that anti-aliased edge slivers do not count) that lie more than
   ``vec_inside`` of their area inside it; VeC is the mean over the masks, in [0, 1];
+  ``vec_misses`` counts the paths that interact but are not within, by kind (``vec_misses``);
 - ``lod_mse``: the MSE of the SVG drawn with only its first 25 % and 50 % of paths in
   document order (what hiding the front layers shows), and of its structure paths alone
   (null for a scene of one role only, as the baselines' are);
@@ -51,6 +52,33 @@ def vector_compactness(path_masks: np.ndarray, masks: np.ndarray, inside: float 
         within = shared[touching] > inside * areas[touching]
         scores.append(float(within.mean()))
     return scores
+
+
+def vec_misses(path_masks: np.ndarray, masks: np.ndarray, inside: float = 0.85, touch: float = 0.0,
+               sliver_share: float = 0.003) -> dict[str, int]:
+    """Why VeC falls short of 1: each (path, mask) pair that interacts but is not within, as
+    ``vector_compactness`` counts them, by kind. ``sliver``: a path under ``sliver_share``
+    of the canvas (a few pixels mending an edge); ``overlap``: a path lying more than
+    ``inside`` in another of the masks, so that the masks themselves overlap there (a shape
+    drawn whole behind a part in front of it, as the sources' own elements are); ``across``:
+    the rest, a path across the objects' borders. Boolean (P, H, W) and (M, H, W)."""
+    counts = {"sliver": 0, "overlap": 0, "across": 0}
+    count = len(path_masks)
+    if not count or not len(masks):
+        return counts
+    flat = path_masks.reshape(count, -1)
+    areas = flat.sum(1)
+    shared = flat.astype(np.float32) @ masks.reshape(len(masks), -1).T.astype(np.float32)  # (P, M) pixels
+    touching = (shared > 0) & (shared > touch * areas[:, None])
+    within = shared > inside * areas[:, None]
+    for path, mask in zip(*np.nonzero(touching & ~within)):
+        if areas[path] < sliver_share * flat.shape[1]:
+            counts["sliver"] += 1
+        elif np.delete(within[path], mask).any():
+            counts["overlap"] += 1
+        else:
+            counts["across"] += 1
+    return counts
 
 
 def mse(a: np.ndarray, b: np.ndarray) -> float:
@@ -207,7 +235,7 @@ def clip_similarity(result: np.ndarray, caption: str, model: str) -> float:
 
 
 class Evaluate(Stage):
-    VERSION = 3
+    VERSION = 4
     LIBRARIES = ("torch", "scikit-image", "numpy", "resvg-py")
 
     def __init__(self, vec_masks: int = 4, vec_inside: float = 0.85, vec_touch: float = 0.05,
@@ -244,6 +272,7 @@ class Evaluate(Stage):
         valid = [s for s in scores if s == s]
         figures["vec"] = round(float(np.mean(valid)), 4) if valid else None
         figures["vec_masks"] = [round(s, 4) if s == s else None for s in scores]
+        figures["vec_misses"] = vec_misses(drawn, masks[chosen], self.vec_inside, self.vec_touch)
         figures["background_repaints"] = background_repaints(scene, drawn, target)
         renders = lod_renders(scene, background, rule)
         figures.update(lod_figures(renders, target))

@@ -13,7 +13,7 @@ from omegaconf import OmegaConf
 from PIL import Image
 
 from conftest import FAST, REPO, blocks_image, compose_config, run_cli
-from stages.evaluate import vector_compactness
+from stages.evaluate import vec_misses, vector_compactness
 from stages.export import image_metrics
 
 METHODS = sorted(p.stem for p in (REPO / "conf" / "method").glob("*.yaml"))
@@ -49,6 +49,20 @@ def test_vec_counts_paths_inside_over_paths_interacting():
     # A path with only a sliver in the mask does not interact with it above a touch share.
     sliver = _box(9, 10, 19, 14)  # 1 of its 10 rows inside
     assert vector_compactness(np.stack([inside, sliver]), mask[None], touch=0.2) == [1.0]
+
+
+def test_vec_misses_tell_overlapping_objects_from_paths_across_them():
+    shape, part = _box(0, 0, 12, 12), _box(2, 2, 6, 6)  # a part drawn on a shape
+    objects = np.stack([shape, part])
+    whole = shape.copy()                  # the shape drawn whole behind its part
+    across = _box(8, 8, 16, 16)           # 16 of its 64 pixels in the shape, none in the part
+    dot = _box(11, 11, 13, 13)            # 4 pixels, 1 in the shape
+    assert vec_misses(np.stack([whole, part]), objects) == {"sliver": 0, "overlap": 1, "across": 0}
+    assert vec_misses(np.stack([across]), objects) == {"sliver": 0, "overlap": 0, "across": 1}
+    assert vec_misses(np.stack([dot]), objects, sliver_share=0.02) == {"sliver": 1, "overlap": 0, "across": 0}
+    # Each miss is one that VeC counts: a path within every mask it touches is none.
+    assert vec_misses(np.stack([part]), objects) == {"sliver": 0, "overlap": 0, "across": 0}
+    assert vector_compactness(np.stack([whole, part]), objects) == [1.0, 0.5]
 
 
 @pytest.mark.parametrize("method", METHODS)
