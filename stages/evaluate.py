@@ -8,7 +8,7 @@
   the share of the paths interacting with it (more than ``vec_touch`` of the path's area
   inside it, so that anti-aliased edge slivers do not count) that lie more than
   ``vec_inside`` of their area inside it; VeC is the mean over the masks, in [0, 1];
-  ``vec_misses`` counts the paths that interact but are not within, by kind (``vec_misses``);
+  ``vec_misses`` counts the paths that interact but are not within, by kind;
 - ``lod_mse``: the MSE of the SVG drawn with only its first 25 % and 50 % of paths in
   document order (what hiding the front layers shows), and of its structure paths alone
   (null for a scene of one role only, as the baselines' are);
@@ -32,47 +32,46 @@ from pipeline import Stage, UserError
 from stages.segment import load_masks
 
 
+def interactions(path_masks: np.ndarray, masks: np.ndarray, inside: float = 0.85,
+                 touch: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Which paths interact with which masks and which lie within them: boolean (P, M)
+    each, for boolean ``path_masks`` (P, H, W) and ``masks`` (M, H, W). A path interacts
+    with a mask when more than ``touch`` of its area lies in it (0: any shared pixel), and
+    lies within it above ``inside`` of its area."""
+    pixels = int(np.prod(masks.shape[1:]))
+    flat = path_masks.reshape(len(path_masks), pixels)
+    areas = flat.sum(1)[:, None]
+    # Pixel counts in float64: exact on any canvas.
+    shared = flat.astype(np.float64) @ masks.reshape(len(masks), pixels).T.astype(np.float64)
+    return (shared > 0) & (shared > touch * areas), shared > inside * areas
+
+
 def vector_compactness(path_masks: np.ndarray, masks: np.ndarray, inside: float = 0.85,
                        touch: float = 0.0) -> list[float]:
     """VeC of each semantic mask: paths > ``inside`` within it / paths interacting with it.
 
-    ``path_masks`` (P, H, W) and ``masks`` (M, H, W) boolean. A path interacts with a mask
-    when more than ``touch`` of its area lies in it (0: any shared pixel). A mask no path
-    interacts with gives NaN (left out of means).
+    ``path_masks`` (P, H, W) and ``masks`` (M, H, W) boolean (``interactions``). A mask no
+    path interacts with gives NaN (left out of means).
     """
-    count = len(path_masks)
-    areas = path_masks.reshape(count, -1).sum(1) if count else np.zeros(0)
-    scores = []
-    for mask in masks:
-        shared = (path_masks & mask).reshape(count, -1).sum(1) if count else np.zeros(0)
-        touching = (shared > 0) & (shared > touch * areas)
-        if not touching.any():
-            scores.append(float("nan"))
-            continue
-        within = shared[touching] > inside * areas[touching]
-        scores.append(float(within.mean()))
-    return scores
+    touching, within = interactions(path_masks, masks, inside, touch)
+    return [float(within[t, k].mean()) if t.any() else float("nan")
+            for k, t in enumerate(touching.T)]
 
 
 def vec_misses(path_masks: np.ndarray, masks: np.ndarray, inside: float = 0.85, touch: float = 0.0,
                sliver_share: float = 0.003) -> dict[str, int]:
-    """Why VeC falls short of 1: each (path, mask) pair that interacts but is not within, as
-    ``vector_compactness`` counts them, by kind. ``sliver``: a path under ``sliver_share``
-    of the canvas (a few pixels mending an edge); ``overlap``: a path lying more than
-    ``inside`` in another of the masks, so that the masks themselves overlap there (a shape
-    drawn whole behind a part in front of it, as the sources' own elements are); ``across``:
-    the rest, a path across the objects' borders. Boolean (P, H, W) and (M, H, W)."""
+    """Why VeC falls short of 1: each (path, mask) pair that interacts but is not within
+    (``interactions``), by kind. ``sliver``: a path under ``sliver_share`` of the canvas (a
+    few pixels mending an edge); ``overlap``: a path lying within another of the masks, so
+    that the masks themselves overlap there (a shape drawn whole behind a part in front of
+    it, as the sources' own elements are); ``across``: the rest, a path across the
+    objects' borders. Boolean (P, H, W) and (M, H, W)."""
     counts = {"sliver": 0, "overlap": 0, "across": 0}
-    count = len(path_masks)
-    if not count or not len(masks):
-        return counts
-    flat = path_masks.reshape(count, -1)
-    areas = flat.sum(1)
-    shared = flat.astype(np.float32) @ masks.reshape(len(masks), -1).T.astype(np.float32)  # (P, M) pixels
-    touching = (shared > 0) & (shared > touch * areas[:, None])
-    within = shared > inside * areas[:, None]
+    touching, within = interactions(path_masks, masks, inside, touch)
+    pixels = int(np.prod(masks.shape[1:]))
+    areas = path_masks.reshape(len(path_masks), pixels).sum(1)
     for path, mask in zip(*np.nonzero(touching & ~within)):
-        if areas[path] < sliver_share * flat.shape[1]:
+        if areas[path] < sliver_share * pixels:
             counts["sliver"] += 1
         elif np.delete(within[path], mask).any():
             counts["overlap"] += 1
