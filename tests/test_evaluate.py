@@ -158,3 +158,21 @@ def test_report_of_an_empty_folder_says_so(tmp_path):
 
     with pytest.raises(report.ReportError, match="no finished run"):
         report.build(tmp_path, tmp_path / "out")
+
+
+def test_svg_mse_is_the_written_svg_as_a_viewer_draws_it():
+    pytest.importorskip("resvg_py")
+    from stages.evaluate import Evaluate
+    from stages.masks import pack
+
+    # The render the project made is the input itself; the SVG written beside it is a red square on white.
+    target = np.ones((32, 32, 3), np.float32)
+    svg = ('<svg xmlns="http://www.w3.org/2000/svg" width="32" height="32" viewBox="0 0 32 32">'
+           '<rect width="32" height="32" fill="#ffffff"/><path d="M 0 0 L 16 0 L 16 16 L 0 16 Z" fill="#ff0000"/></svg>')
+    masks = np.zeros((1, 32, 32), bool)
+    masks[0, :16, :16] = True
+    figures = Evaluate(vec_masks=1).run({"final": target, "final.svg": svg}, {"image": target},
+                                        {"masks": pack(masks), "canvas": (32, 32)})
+    assert figures["mse"] == 0
+    # A quarter of the canvas drawn red on white: green and blue off by 1 there.
+    assert figures["svg_mse"] == pytest.approx(0.25 * 2 / 3, abs=1e-3)

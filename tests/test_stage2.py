@@ -162,17 +162,20 @@ def test_the_final_clean_up_leaves_no_path_it_would_remove():
     picture[10:20, 10:20] = (0.1, 0.2, 0.7)
     picture[40:50, 30:44] = (0.7, 0.2, 0.1)
 
+    # The slivers here change the render by about 8 to 70 (sum |diff| at 512): at the default
+    # threshold of 7, whether any of them goes would be left to rounding.
+    threshold = 40.0
+
     def result(final):  # a picture done with two paths, asked for 30: the last round adds slivers
         stage = VisualRefinement(num_paths=30, rounds=2, iterations=20, cleanup_iterations=5, final_cleanup=final,
-                                 lr_points=8.0)
+                                 lr_points=8.0, remove_threshold=threshold)
         out = stage.run(scene=simple_scene().to_arrays(), image={"image": picture.astype(np.float32)})
         return Scene.from_arrays(out), out["rounds"][-1]
 
     kept, last = result("none")
     cleaned, final = result("all")
     assert last["removed"] == 0 and final["removed"] > 0 and len(cleaned) == len(kept) - final["removed"]
-    judge = refinement()
-    judge._area = (64 / 512) ** 2
+    judge = refinement(remove_threshold=threshold)
     assert judge.remove_invisible(cleaned) == 0 < judge.remove_invisible(kept)
     error = [float(((render_scene(s).detach().numpy() - picture) ** 2).mean()) for s in (kept, cleaned)]
     assert error[1] <= error[0] + 1e-4
@@ -295,8 +298,9 @@ def test_independent_render_of_the_svg_matches_final_png(tmp_path, image_file):
     assert 10 * math.log10(1 / np.mean((ours - theirs) ** 2)) >= 40.0  # 38 dB with a 1 px prefilter
     # svg_mse is the written SVG as that viewer draws it, against the input canvas.
     target = np.asarray(Image.open(out / "input.png").convert("RGB"), dtype=np.float64) / 255
+    # Not also asked to differ from ``mse``: at 40 dB apart the two renders can agree to the
+    # 6 decimals the figures are stored with.
     assert metrics["svg_mse"] == pytest.approx(np.mean((theirs - target) ** 2), abs=1e-5)
-    assert metrics["svg_mse"] != metrics["mse"]
 
 
 def test_path_count_sweep_reuses_upstream_stages(tmp_path, image_file):
