@@ -162,7 +162,7 @@ def test_the_final_clean_up_leaves_no_path_it_would_remove():
     picture[10:20, 10:20] = (0.1, 0.2, 0.7)
     picture[40:50, 30:44] = (0.7, 0.2, 0.1)
 
-    # The slivers here change the render by about 8 to 70 (sum |diff| at 512): at the default
+    # The slivers here change the render by about 8 to 700 (sum |diff| at 512): at the default
     # threshold of 7, whether any of them goes would be left to rounding.
     threshold = 40.0
 
