@@ -51,7 +51,11 @@ survives on; the remaining middle rounds, which would add and remove as many, ar
 and the last round follows. Round 0 adds the most paths (``add_fraction`` of the whole
 budget less the structure), so its share falls with the budget for the same survivors:
 judged on it, a 256-path run of the lime skipped after round 0 (10 of 135 kept) where the
-128-path run went on (13 of 58), and drew worse with more paths. ``plateau_tolerance`` ends a round's steps once the loss stops falling.
+128-path run went on (13 of 58), and drew worse with more paths. A round that starts with
+no visual path and keeps none also skips to the last (whatever ``skip_after_idle``): it
+leaves the scene as it found it, so each middle round after it would repeat it exactly (a
+third of Stage II on an image the structure already draws). ``plateau_tolerance`` ends a
+round's steps once the loss stops falling.
 """
 from __future__ import annotations
 
@@ -552,6 +556,7 @@ class VisualRefinement(Stage):
             else:
                 wanted = missing if last else int(self.add_fraction * missing)
             before = {p.id for p in scene.paths}
+            had_visual = any(not p.frozen for p in scene.paths)
             added = self.add_paths(scene, wanted, picture, quantised) if wanted > 0 else 0
             new = frozenset(p.id for p in scene.paths if p.id not in before)
             losses = self.optimise(scene, target, self.iterations, f"visual round {round_index}", new)
@@ -569,7 +574,11 @@ class VisualRefinement(Stage):
                 removed = self.drop(scene, self.background_patches(scene))
                 removed += self.remove_invisible(scene, self.mostly_on_plain_background(scene))
             kept = len(scene) - len(before)
-            idle = blocks is None and 0 < round_index and not last and added > 0 and kept < self.skip_after_idle * added
+            # A round that began and ended with no visual path left the scene as it found it
+            # (the structure is frozen): every middle round after it would be a copy.
+            unchanged = self.udf_distance is None and not had_visual and all(p.frozen for p in scene.paths)
+            idle = blocks is None and not last and (
+                unchanged or (0 < round_index and added > 0 and kept < self.skip_after_idle * added))
             history.append({"round": round_index, "added": added, "removed": removed, "merged": merged,
                             "paths": len(scene), "steps": steps, "cleanup_steps": len(losses) - steps,
                             "loss": round(losses[-1], 6) if losses else None})

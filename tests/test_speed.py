@@ -188,30 +188,52 @@ def test_stage_two_uses_the_same_paths_at_128_256_and_512_px(tmp_path):
     assert set(counts.values()) == {39}, counts
 
 
-def test_middle_rounds_after_the_first_that_keep_nothing_skip_to_the_last(monkeypatch):
+def _two_regions_picture():
     from vector.raster import render_scene
 
-    scene = simple_scene()
-    picture = render_scene(scene).detach().numpy().copy()
+    picture = render_scene(simple_scene()).detach().numpy().copy()
     picture[10:20, 10:20] = (0.1, 0.2, 0.7)
     picture[40:50, 30:44] = (0.7, 0.2, 0.1)
+    return picture.astype(np.float32)
+
+
+def _refine(monkeypatch, remover, **options):
+    stage = VisualRefinement(**{"num_paths": 12, "rounds": 5, "iterations": 2, "cleanup_iterations": 1, **options})
+    monkeypatch.setattr(stage, "remove_invisible", lambda scene: remover(stage, scene))
+    return stage.run(scene=simple_scene().to_arrays(), image={"image": _two_regions_picture()})
+
+
+def test_middle_rounds_after_the_first_that_keep_nothing_skip_to_the_last(monkeypatch):
+    def keep_the_oldest_detail(stage, scene):  # as on an image that is nearly done
+        visual = [p for p in scene.paths if not p.frozen]
+        keep = {min(visual, key=lambda p: p.id).id} if visual else set()
+        count = len(scene.paths)
+        scene.paths = [p for p in scene.paths if p.frozen or p.id in keep]
+        return count - len(scene.paths)
 
     def rounds(share):
-        stage = VisualRefinement(num_paths=12, rounds=5, iterations=2, cleanup_iterations=1, skip_after_idle=share)
-
-        def remove_all_detail(scene):  # as on an image that is already done
-            count = len(scene.paths)
-            scene.paths = [p for p in scene.paths if p.frozen]
-            return count - len(scene.paths)
-
-        monkeypatch.setattr(stage, "remove_invisible", remove_all_detail)
-        result = stage.run(scene=simple_scene().to_arrays(), image={"image": picture.astype(np.float32)})
+        result = _refine(monkeypatch, keep_the_oldest_detail, skip_after_idle=share)
         return [r["round"] for r in result["rounds"]], len(result["scene_ids"])
 
-    assert rounds(0.0) == ([0, 1, 2, 3, 4], rounds(0.0)[1])
+    assert rounds(0.0)[0] == [0, 1, 2, 3, 4]
     done, count = rounds(0.05)
     # Round 0 never decides it: with a larger budget it adds more and so keeps a smaller
     # share of the same survivors.
-    assert done == [0, 1, 4] and count > 1  # the last round still adds its paths
+    assert done == [0, 1, 4] and count > 2  # the last round still adds its paths
+
+
+def test_a_first_round_that_keeps_nothing_goes_to_the_last_with_the_same_result(monkeypatch):
+    def remove_all_detail(stage, scene):  # as on an image that the structure already draws
+        count = len(scene.paths)
+        scene.paths = [p for p in scene.paths if p.frozen]
+        return count - len(scene.paths)
+
+    # Whatever skip_after_idle: each middle round would start from the same scene as round 0.
+    result = _refine(monkeypatch, remove_all_detail, skip_after_idle=0.0)
+    assert [r["round"] for r in result["rounds"]] == [0, 4]
+    alone = _refine(monkeypatch, remove_all_detail, rounds=1)  # the last round, with nothing before it
+    assert len(result["scene_ids"]) == len(alone["scene_ids"]) > 2
+    for name in ("scene_points", "scene_fills"):
+        assert np.array_equal(np.asarray(result[name]), np.asarray(alone[name])), name
     with pytest.raises(Exception, match="skip_after_idle"):
         VisualRefinement(num_paths=4, skip_after_idle=2)
