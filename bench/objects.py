@@ -4,6 +4,7 @@
     python bench/objects.py --methods layered -- init_paths.structure_fraction=0.5
     python bench/objects.py --paths 64 128 256 --methods layered   # does a larger budget help?
     python bench/objects.py --methods layered --data DIR          # a held-out set: DIR/*.png with .svg sources
+    python bench/objects.py --methods layered live --seeds 0 1 2  # means over seeds (run folders <method>_<N>_s<seed>)
 
 For each image and method it runs the method with ``evaluation/segmenter=svg`` (the image's
 own SVG objects) and prints one row per run and the means per method: MSE, VeC against the
@@ -80,6 +81,8 @@ def main() -> None:
     parser.add_argument("--methods", nargs="*", default=["layered", "live", "vtracer", "vtracer_compact"], choices=list(METHODS))
     parser.add_argument("--paths", nargs="*", type=int, default=[128])
     parser.add_argument("--size", type=int, default=256)
+    parser.add_argument("--seeds", nargs="*", type=int, default=[0],
+                        help="seeds to run every method with; the means are taken over images and seeds")
     args = parser.parse_args()
     from layervec.api import compose
     from layervec.app import execute
@@ -99,32 +102,41 @@ def main() -> None:
         print(f"error: no PNG image with an SVG source beside it in {folder}", file=sys.stderr)
         sys.exit(2)
     results: dict[tuple, dict] = {}
+    seeded = args.seeds != [0]
     for method in args.methods:
         for paths in args.paths:
-            for name in images:
-                overrides = [f"input={folder / (name + '.png')}", f"canvas.size={args.size}", f"num_paths={paths}",
-                             "evaluation/segmenter=svg", *METHODS[method]]
-                if method == "layered":
-                    overrides += args.overrides
-                cfg = compose(overrides)
-                metrics = execute(cfg, Path(args.out) / f"{method}_{paths}" / name)
-                results[(method, paths, name)] = metrics
-    print("| method | N | image | " + " | ".join(FIGURES) + " | seconds |")
-    print("|" + "---|" * (len(FIGURES) + 4))
-    for (method, paths, name), metrics in results.items():
-        print(f"| {method} | {paths} | {name} | " + " | ".join(show(metrics.get(k)) for k in FIGURES)
+            for seed in args.seeds:
+                for name in images:
+                    overrides = [f"input={folder / (name + '.png')}", f"canvas.size={args.size}", f"num_paths={paths}",
+                                 "evaluation/segmenter=svg", f"seed={seed}", *METHODS[method]]
+                    if method == "layered":
+                        overrides += args.overrides
+                    cfg = compose(overrides)
+                    run = f"{method}_{paths}_s{seed}" if seeded else f"{method}_{paths}"
+                    results[(method, paths, seed, name)] = execute(cfg, Path(args.out) / run / name)
+    print("| method | N | seed | image | " + " | ".join(FIGURES) + " | seconds |")
+    print("|" + "---|" * (len(FIGURES) + 5))
+    for (method, paths, seed, name), metrics in results.items():
+        print(f"| {method} | {paths} | {seed} | {name} | " + " | ".join(show(metrics.get(k)) for k in FIGURES)
               + f" | {metrics['seconds']['total']:.1f} |")
     print()
-    print("| method | N | images | " + " | ".join(FIGURES) + " | seconds |")
+    print("| method | N | runs | " + " | ".join(FIGURES) + " | seconds |")
     print("|" + "---|" * (len(FIGURES) + 4))
     means = {}
     for method in args.methods:
         for paths in args.paths:
-            rows = [m for (me, p, _), m in results.items() if me == method and p == paths]
+            rows = [m for (me, p, _, _), m in results.items() if me == method and p == paths]
             means[(method, paths)] = {k: mean([r.get(k) for r in rows]) for k in FIGURES}
             seconds = mean([r["seconds"]["total"] for r in rows])
             print(f"| {method} | {paths} | {len(rows)} | " + " | ".join(show(means[(method, paths)][k]) for k in FIGURES)
                   + f" | {seconds:.1f} |")
+    if seeded:
+        print("\nVeC per seed (" + ", ".join(map(str, args.seeds)) + "):")
+        for method in args.methods:
+            for paths in args.paths:
+                per_seed = [mean([m["vec"] for (me, p, se, _), m in results.items() if (me, p, se) == (method, paths, seed)])
+                            for seed in args.seeds]
+                print(f"  {method} {paths}: " + " / ".join(show(v) for v in per_seed))
     from stages.load import decode, fit_canvas
 
     evaluation, truth, truth_misses = cfg.evaluation.metrics, [], []
@@ -143,12 +155,12 @@ def main() -> None:
     kinds = ("across", "overlap", "sliver")
     for method in args.methods:
         for paths in args.paths:
-            rows = [m["vec_misses"] for (me, p, _), m in results.items() if me == method and p == paths]
+            rows = [m["vec_misses"] for (me, p, _, _), m in results.items() if me == method and p == paths]
             print(f"| {method} | {paths} | " + " | ".join(f"{mean([r[k] for r in rows]):.1f}" for k in kinds) + " |")
     print("| source SVG | - | " + " | ".join(f"{mean([r[k] for r in truth_misses]):.1f}" for k in kinds) + " |")
     if "layered" in args.methods and 128 in args.paths:
         ours = means[("layered", 128)]
-        print("\nTargets (layered, N=128):")
+        print(f"\nTargets (layered, N=128{', means over seeds ' + ' '.join(map(str, args.seeds)) if seeded else ''}):")
         print(f"  edit_iou >= 0.85: {show(ours['edit_iou'])}; select_iou >= 0.70: {show(ours['select_iou'])}; "
               f"select_precision >= 0.90: {show(ours['select_precision'])}; VeC >= 0.80: {show(ours['vec'])}")
         if ("live", 128) in means:
@@ -161,10 +173,10 @@ def main() -> None:
             print(f"  structure alone <= VTracer compact's MSE ({show(means[('vtracer_compact', 128)]['mse'])}): "
                   f"{show(ours['structure_mse'])}")
         print(f"  background repaints <= 2 per image: mean {show(ours['background_repaints'])}, max "
-              f"{max((m.get('background_repaints') or 0) for (me, p, _), m in results.items() if me == 'layered' and p == 128)}")
+              f"{max((m.get('background_repaints') or 0) for (me, p, _, _), m in results.items() if me == 'layered' and p == 128)}")
     if "layered" in args.methods and len(args.paths) > 1:
-        worse = [name for name in images
-                 if any(results[("layered", b, name)]["mse"] > results[("layered", a, name)]["mse"]
+        worse = [f"{name} (seed {seed})" if seeded else name for seed in args.seeds for name in images
+                 if any(results[("layered", b, seed, name)]["mse"] > results[("layered", a, seed, name)]["mse"]
                         for a, b in zip(args.paths, args.paths[1:]))]
         print(f"\nImages whose MSE rises with more paths ({' -> '.join(map(str, args.paths))}): {worse or 'none'}")
     (Path(args.out) / "objects.json").write_text(json.dumps({" ".join(map(str, k)): v for k, v in results.items()}, indent=1))
