@@ -217,9 +217,11 @@ def test_middle_rounds_after_the_first_that_keep_nothing_skip_to_the_last(monkey
 
     assert rounds(0.0)[0] == [0, 1, 2, 3, 4]
     done, count = rounds(0.05)
-    # Round 0 never decides it: with a larger budget it adds more and so keeps a smaller
-    # share of the same survivors.
+    # Round 0's share does not decide it: with a larger budget it adds more and so keeps a
+    # smaller share of the same survivors.
     assert done == [0, 1, 4] and count > 2  # the last round still adds its paths
+    with pytest.raises(Exception, match="skip_after_idle"):
+        VisualRefinement(num_paths=4, skip_after_idle=2)
 
 
 def test_a_first_round_that_keeps_nothing_goes_to_the_last_with_the_same_result(monkeypatch):
@@ -235,5 +237,3 @@ def test_a_first_round_that_keeps_nothing_goes_to_the_last_with_the_same_result(
     assert len(result["scene_ids"]) == len(alone["scene_ids"]) > 2
     for name in ("scene_points", "scene_fills"):
         assert np.array_equal(np.asarray(result[name]), np.asarray(alone[name])), name
-    with pytest.raises(Exception, match="skip_after_idle"):
-        VisualRefinement(num_paths=4, skip_after_idle=2)
