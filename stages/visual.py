@@ -54,7 +54,9 @@ judged on it, a 256-path run of the lime skipped after round 0 (10 of 135 kept) 
 128-path run went on (13 of 58), and drew worse with more paths. A round that starts with
 no visual path and keeps none also skips to the last (whatever ``skip_after_idle``): it
 leaves the scene as it found it, so each middle round after it would repeat it exactly (a
-third of Stage II on an image the structure already draws). ``plateau_tolerance`` ends a
+third of Stage II on an image the structure already draws). When that round took every
+error region there was, the last round would add the same paths and take the same steps:
+it takes that round's result instead (another third). ``plateau_tolerance`` ends a
 round's steps once the loss stops falling.
 """
 from __future__ import annotations
@@ -546,6 +548,10 @@ class VisualRefinement(Stage):
         blocks = self.blocks(len(scene))
         rounds = len(blocks) if blocks is not None else self.rounds
         idle = False  # a middle round kept (almost) none of its paths: go to the last
+        # (paths added, the scene after the round's steps, their losses) of a round that began
+        # with no visual path and took every error region there was, while the scene stays as
+        # that round found it: a later round asking for as many would take the same steps.
+        repeat = None
         for round_index in range(rounds):
             missing = self.num_paths - len(scene)
             last = round_index == rounds - 1
@@ -557,9 +563,14 @@ class VisualRefinement(Stage):
                 wanted = missing if last else int(self.add_fraction * missing)
             before = {p.id for p in scene.paths}
             had_visual = any(not p.frozen for p in scene.paths)
-            added = self.add_paths(scene, wanted, picture, quantised) if wanted > 0 else 0
-            new = frozenset(p.id for p in scene.paths if p.id not in before)
-            losses = self.optimise(scene, target, self.iterations, f"visual round {round_index}", new)
+            if repeat is not None and wanted >= repeat[0]:
+                added, scene, losses = repeat[0], repeat[1].clone(), list(repeat[2])
+            else:
+                added = self.add_paths(scene, wanted, picture, quantised) if wanted > 0 else 0
+                new = frozenset(p.id for p in scene.paths if p.id not in before)
+                losses = self.optimise(scene, target, self.iterations, f"visual round {round_index}", new)
+                exhaustive = blocks is None and self.udf_distance is None and not had_visual and 0 < added < wanted
+                repeat = (added, scene.clone(), list(losses)) if exhaustive and not last else None
             steps = len(losses)
             removed = merged = 0
             if not last and self.cleanup:
@@ -577,6 +588,8 @@ class VisualRefinement(Stage):
             # A round that began and ended with no visual path left the scene as it found it
             # (the structure is frozen): every middle round after it would be a copy.
             unchanged = self.udf_distance is None and not had_visual and all(p.frozen for p in scene.paths)
+            if not unchanged:
+                repeat = None
             idle = blocks is None and not last and (
                 unchanged or (0 < round_index and added > 0 and kept < self.skip_after_idle * added))
             history.append({"round": round_index, "added": added, "removed": removed, "merged": merged,

@@ -230,9 +230,20 @@ def test_a_first_round_that_keeps_nothing_goes_to_the_last_with_the_same_result(
         scene.paths = [p for p in scene.paths if p.frozen]
         return count - len(scene.paths)
 
-    # Whatever skip_after_idle: each middle round would start from the same scene as round 0.
+    optimised = []  # the rounds whose fidelity steps ran
+    step = VisualRefinement.optimise
+
+    def counted(stage, scene, target, steps, label, new=frozenset()):
+        if label.startswith("visual round"):
+            optimised.append(label)
+        return step(stage, scene, target, steps, label, new)
+
+    monkeypatch.setattr(VisualRefinement, "optimise", counted)
+    # Whatever skip_after_idle: each middle round would start from the same scene as round 0,
+    # and round 0 took both error regions, so the last round would take its very steps.
     result = _refine(monkeypatch, remove_all_detail, skip_after_idle=0.0)
     assert [r["round"] for r in result["rounds"]] == [0, 4]
+    assert optimised == ["visual round 0"]
     alone = _refine(monkeypatch, remove_all_detail, rounds=1)  # the last round, with nothing before it
     assert len(result["scene_ids"]) == len(alone["scene_ids"]) > 2
     for name in ("scene_points", "scene_fills"):
