@@ -47,27 +47,29 @@ def interactions(path_masks: np.ndarray, masks: np.ndarray, inside: float = 0.85
 
 
 def vector_compactness(path_masks: np.ndarray, masks: np.ndarray, inside: float = 0.85,
-                       touch: float = 0.0) -> list[float]:
+                       touch: float = 0.0, counted: tuple | None = None) -> list[float]:
     """VeC of each semantic mask: paths > ``inside`` within it / paths interacting with it.
 
-    ``path_masks`` (P, H, W) and ``masks`` (M, H, W) boolean (``interactions``). A mask no
-    path interacts with gives NaN (left out of means).
+    ``path_masks`` (P, H, W) and ``masks`` (M, H, W) boolean (``interactions``; ``counted``:
+    what it gives for these, when the caller has it). A mask no path interacts with gives
+    NaN (left out of means).
     """
-    touching, within = interactions(path_masks, masks, inside, touch)
+    touching, within = interactions(path_masks, masks, inside, touch) if counted is None else counted
     return [float(within[t, k].mean()) if t.any() else float("nan")
             for k, t in enumerate(touching.T)]
 
 
 def vec_misses(path_masks: np.ndarray, masks: np.ndarray, inside: float = 0.85, touch: float = 0.0,
-               sliver_share: float = 0.003) -> dict[str, int]:
+               sliver_share: float = 0.003, counted: tuple | None = None) -> dict[str, int]:
     """Why VeC falls short of 1: each (path, mask) pair that interacts but is not within
     (``interactions``), by kind. ``sliver``: a path under ``sliver_share`` of the canvas (a
     few pixels mending an edge); ``overlap``: a path lying within another of the masks, so
     that the masks themselves overlap there (a shape drawn whole behind a part in front of
     it, as the sources' own elements are); ``across``: the rest, a path across the
-    objects' borders. Boolean (P, H, W) and (M, H, W)."""
+    objects' borders. Boolean (P, H, W) and (M, H, W); ``counted`` as for
+    ``vector_compactness``."""
     counts = {"sliver": 0, "overlap": 0, "across": 0}
-    touching, within = interactions(path_masks, masks, inside, touch)
+    touching, within = interactions(path_masks, masks, inside, touch) if counted is None else counted
     pixels = int(np.prod(masks.shape[1:]))
     areas = path_masks.reshape(len(path_masks), pixels).sum(1)
     for path, mask in zip(*np.nonzero(touching & ~within)):
@@ -267,11 +269,13 @@ class Evaluate(Stage):
         else:
             chosen = sorted(np.random.default_rng(self.seed).choice(eligible, min(self.vec_masks, len(eligible)), replace=False).tolist()) \
                 if eligible else []
-        scores = vector_compactness(drawn, masks[chosen], self.vec_inside, self.vec_touch) if chosen else []
+        objects = masks[chosen]
+        counted = interactions(drawn, objects, self.vec_inside, self.vec_touch)  # one count for VeC and its misses
+        scores = vector_compactness(drawn, objects, counted=counted) if chosen else []
         valid = [s for s in scores if s == s]
         figures["vec"] = round(float(np.mean(valid)), 4) if valid else None
         figures["vec_masks"] = [round(s, 4) if s == s else None for s in scores]
-        figures["vec_misses"] = vec_misses(drawn, masks[chosen], self.vec_inside, self.vec_touch)
+        figures["vec_misses"] = vec_misses(drawn, objects, counted=counted)
         figures["background_repaints"] = background_repaints(scene, drawn, target)
         renders = lod_renders(scene, background, rule)
         figures.update(lod_figures(renders, target))

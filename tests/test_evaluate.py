@@ -13,7 +13,7 @@ from omegaconf import OmegaConf
 from PIL import Image
 
 from conftest import FAST, REPO, blocks_image, compose_config, run_cli
-from stages.evaluate import vec_misses, vector_compactness
+from stages.evaluate import interactions, vec_misses, vector_compactness
 from stages.export import image_metrics
 
 METHODS = sorted(p.stem for p in (REPO / "conf" / "method").glob("*.yaml"))
@@ -63,6 +63,9 @@ def test_vec_misses_tell_overlapping_objects_from_paths_across_them():
     # Each miss is one that VeC counts: a path within every mask it touches is none.
     assert vec_misses(np.stack([part]), objects) == {"sliver": 0, "overlap": 0, "across": 0}
     assert vector_compactness(np.stack([whole, part]), objects) == [1.0, 0.5]
+    counted = interactions(np.stack([whole, part]), objects)  # one count given to both
+    assert vector_compactness(None, None, counted=counted) == [1.0, 0.5]
+    assert vec_misses(np.stack([whole, part]), objects, counted=counted) == {"sliver": 0, "overlap": 1, "across": 0}
 
 
 @pytest.mark.parametrize("method", METHODS)
