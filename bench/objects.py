@@ -51,12 +51,13 @@ def source_vec(svg_text: str, width: int, height: int, inside: float, touch: flo
     result, and its misses by kind (``vec_misses``)."""
     import numpy as np
 
-    from stages.evaluate import vec_misses, vector_compactness
+    from stages.evaluate import interactions, vec_misses, vector_compactness
     from stages.objects import object_masks
 
     masks = object_masks(svg_text, width, height)
     objects = masks[masks.reshape(len(masks), -1).mean(1) >= min_share]
-    return float(np.nanmean(vector_compactness(masks, objects, inside, touch))), vec_misses(masks, objects, inside, touch)
+    counted = interactions(masks, objects, inside, touch)
+    return float(np.nanmean(vector_compactness(masks, objects, counted=counted))), vec_misses(masks, objects, counted=counted)
 
 
 def mean(values) -> float | None:
