@@ -121,12 +121,15 @@ def main() -> None:
         print(f"| {method} | {paths} | {seed} | {name} | " + " | ".join(show(metrics.get(k)) for k in FIGURES)
               + f" | {metrics['seconds']['total']:.1f} |")
     print()
+    def runs(method: str, paths: int, seeds=args.seeds) -> list[dict]:
+        return [m for (me, p, seed, _), m in results.items() if me == method and p == paths and seed in seeds]
+
     print("| method | N | runs | " + " | ".join(FIGURES) + " | seconds |")
     print("|" + "---|" * (len(FIGURES) + 4))
     means = {}
     for method in args.methods:
         for paths in args.paths:
-            rows = [m for (me, p, _, _), m in results.items() if me == method and p == paths]
+            rows = runs(method, paths)
             means[(method, paths)] = {k: mean([r.get(k) for r in rows]) for k in FIGURES}
             seconds = mean([r["seconds"]["total"] for r in rows])
             print(f"| {method} | {paths} | {len(rows)} | " + " | ".join(show(means[(method, paths)][k]) for k in FIGURES)
@@ -135,8 +138,7 @@ def main() -> None:
         print("\nVeC per seed (" + ", ".join(map(str, args.seeds)) + "):")
         for method in args.methods:
             for paths in args.paths:
-                per_seed = [mean([m["vec"] for (me, p, se, _), m in results.items() if (me, p, se) == (method, paths, seed)])
-                            for seed in args.seeds]
+                per_seed = [mean([m["vec"] for m in runs(method, paths, [seed])]) for seed in args.seeds]
                 print(f"  {method} {paths}: " + " / ".join(show(v) for v in per_seed))
     from stages.load import decode, fit_canvas
 
@@ -156,7 +158,7 @@ def main() -> None:
     kinds = ("across", "overlap", "sliver")
     for method in args.methods:
         for paths in args.paths:
-            rows = [m["vec_misses"] for (me, p, _, _), m in results.items() if me == method and p == paths]
+            rows = [m["vec_misses"] for m in runs(method, paths)]
             print(f"| {method} | {paths} | " + " | ".join(f"{mean([r[k] for r in rows]):.1f}" for k in kinds) + " |")
     print("| source SVG | - | " + " | ".join(f"{mean([r[k] for r in truth_misses]):.1f}" for k in kinds) + " |")
     if "layered" in args.methods and 128 in args.paths:
@@ -174,7 +176,7 @@ def main() -> None:
             print(f"  structure alone <= VTracer compact's MSE ({show(means[('vtracer_compact', 128)]['mse'])}): "
                   f"{show(ours['structure_mse'])}")
         print(f"  background repaints <= 2 per image: mean {show(ours['background_repaints'])}, max "
-              f"{max((m.get('background_repaints') or 0) for (me, p, _, _), m in results.items() if me == 'layered' and p == 128)}")
+              f"{max((m.get('background_repaints') or 0) for m in runs('layered', 128))}")
     if "layered" in args.methods and len(args.paths) > 1:
         worse = [f"{name} (seed {seed})" if seeded else name for seed in args.seeds for name in images
                  if any(results[("layered", b, seed, name)]["mse"] > results[("layered", a, seed, name)]["mse"]
