@@ -548,6 +548,8 @@ class VisualRefinement(Stage):
         blocks = self.blocks(len(scene))
         rounds = len(blocks) if blocks is not None else self.rounds
         idle = False  # a middle round kept (almost) none of its paths: go to the last
+        # Without a schedule or LIVE's kept weights, what a round does depends on its scene alone.
+        repeatable = blocks is None and self.udf_distance is None
         # (paths added, the scene after the round's steps, their losses) of a round that began
         # with no visual path and took every error region there was, while the scene stays as
         # that round found it: a later round asking for as many would take the same steps.
@@ -569,7 +571,7 @@ class VisualRefinement(Stage):
                 added = self.add_paths(scene, wanted, picture, quantised) if wanted > 0 else 0
                 new = frozenset(p.id for p in scene.paths if p.id not in before)
                 losses = self.optimise(scene, target, self.iterations, f"visual round {round_index}", new)
-                exhaustive = blocks is None and self.udf_distance is None and not had_visual and 0 < added < wanted
+                exhaustive = repeatable and not had_visual and 0 < added < wanted
                 repeat = (added, scene.clone(), list(losses)) if exhaustive and not last else None
             steps = len(losses)
             removed = merged = 0
@@ -587,11 +589,11 @@ class VisualRefinement(Stage):
             kept = len(scene) - len(before)
             # A round that began and ended with no visual path left the scene as it found it
             # (the structure is frozen): every middle round after it would be a copy.
-            unchanged = self.udf_distance is None and not had_visual and all(p.frozen for p in scene.paths)
+            unchanged = repeatable and not had_visual and all(p.frozen for p in scene.paths)
             if not unchanged:
                 repeat = None
-            idle = blocks is None and not last and (
-                unchanged or (0 < round_index and added > 0 and kept < self.skip_after_idle * added))
+            idle = not last and (unchanged or (
+                blocks is None and 0 < round_index and added > 0 and kept < self.skip_after_idle * added))
             history.append({"round": round_index, "added": added, "removed": removed, "merged": merged,
                             "paths": len(scene), "steps": steps, "cleanup_steps": len(losses) - steps,
                             "loss": round(losses[-1], 6) if losses else None})
