@@ -89,7 +89,7 @@ visual:
   _target_: stages.visual.VisualRefinement
   num_paths: ${num_paths}
   rounds: 5
-  add_fraction: 0.6         # rounds 0..3 add this share of the missing paths, the last all of them
+  add_fraction: 0.6         # rounds 0..3 add this share of the missing paths (or of the error regions, when fewer), the last all of them
   iterations: 100           # fidelity steps per round
   cleanup_iterations: 50    # more steps after each clean-up
   error_threshold: 0.025    # per-pixel squared error below this needs no path

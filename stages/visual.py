@@ -1,14 +1,16 @@
 """Step 7, Stage II: visual refinement toward ``num_paths`` paths in all.
 
-``rounds`` rounds; each but the last adds ``add_fraction`` of the paths still missing, the
-last adds all that are missing. New paths start at the largest regions of the error
-between the current render and the k-means quantised input: per-pixel squared error
-(summed over channels), zero below ``error_threshold``, binned by quantiles into ``bins``
-bins; the 4-connected components of every bin are ranked by pixel count. Each region is
-traced like a structure mask (holes slit open) and takes its mean input colour. A region
-covering at least ``insert_cover`` of a structure path while being more than
-``insert_area_ratio`` times its area goes just behind that path, in its layer; the others go
-into the visual layer in front.
+``rounds`` rounds; each but the last adds ``add_fraction`` of the paths still missing, or
+of the error regions there are when they are fewer (not in the paper: a round then leaves
+the same share of them to the next, whatever the budget, so that a budget larger than the
+image needs gives the same SVG, never a worse one); the last adds all that are missing. New
+paths start at the largest regions of the error between the current render and the k-means
+quantised input: per-pixel squared error (summed over channels), zero below
+``error_threshold``, binned by quantiles into ``bins`` bins; the 4-connected components of
+every bin are ranked by pixel count. Each region is traced like a structure mask (holes
+slit open) and takes its mean input colour. A region covering at least ``insert_cover`` of
+a structure path while being more than ``insert_area_ratio`` times its area goes just
+behind that path, in its layer; the others go into the visual layer in front.
 
 With ``schedule`` (a list of block sizes, the last repeated) the rounds add those blocks
 instead, until ``num_paths`` (LIVE's schedule); ``cleanup: false`` skips the clean-up;
@@ -54,9 +56,7 @@ judged on it, a 256-path run of the lime skipped after round 0 (10 of 135 kept) 
 128-path run went on (13 of 58), and drew worse with more paths. A round that starts with
 no visual path and keeps none also skips to the last (whatever ``skip_after_idle``): it
 leaves the scene as it found it, so each middle round after it would repeat it exactly (a
-third of Stage II on an image the structure already draws). When that round took every
-error region there was, the last round would add the same paths and take the same steps:
-it takes that round's result instead (another third). ``plateau_tolerance`` ends a
+third of Stage II on an image the structure already draws). ``plateau_tolerance`` ends a
 round's steps once the loss stops falling.
 """
 from __future__ import annotations
@@ -216,8 +216,9 @@ class VisualRefinement(Stage):
         with torch.no_grad():
             return render_scene(scene, self._bg)
 
-    def add_paths(self, scene: Scene, count: int, image: np.ndarray, quantised: np.ndarray) -> int:
-        """Add up to ``count`` paths at the largest error regions; return how many were added."""
+    def add_paths(self, scene: Scene, count: int, image: np.ndarray, quantised: np.ndarray, share: float = 1.0) -> int:
+        """Add paths at the largest error regions: ``share`` of the ``count`` largest (of all
+        of them when they are fewer), at least one; return how many were added."""
         from vector.raster import scene_masks
 
         error = ((self._render(scene).cpu().numpy() - quantised) ** 2).sum(-1)
@@ -238,6 +239,7 @@ class VisualRefinement(Stage):
         # canvas, so their area grows with the side. Scaled by the area, a 512 px canvas
         # found no region left to place a path in long before the budget was spent.
         regions = error_regions(error, self.bins, count, self.min_region_area * self._scale, owner)
+        regions = regions[:max(1, int(share * len(regions)))]
         structure_areas = structure_masks.reshape(len(structure_masks), scene.width * scene.height).sum(1)
         for region in regions:
             points = self.new_path(region)
@@ -550,29 +552,18 @@ class VisualRefinement(Stage):
         idle = False  # a middle round kept (almost) none of its paths: go to the last
         # Without a schedule or LIVE's kept weights, what a round does depends on its scene alone.
         repeatable = blocks is None and self.udf_distance is None
-        # (paths added, the scene after the round's steps, their losses) of a round that began
-        # with no visual path and took every error region there was, while the scene stays as
-        # that round found it: a later round asking for as many would take the same steps.
-        repeat = None
         for round_index in range(rounds):
             missing = self.num_paths - len(scene)
             last = round_index == rounds - 1
             if idle and not last:
                 continue
-            if blocks is not None:
-                wanted = min(blocks[round_index], missing)
-            else:
-                wanted = missing if last else int(self.add_fraction * missing)
+            wanted = min(blocks[round_index], missing) if blocks is not None else missing
+            share = 1.0 if last or blocks is not None else self.add_fraction
             before = {p.id for p in scene.paths}
             had_visual = any(not p.frozen for p in scene.paths)
-            if repeat is not None and wanted >= repeat[0]:
-                added, scene, losses = repeat[0], repeat[1].clone(), list(repeat[2])
-            else:
-                added = self.add_paths(scene, wanted, picture, quantised) if wanted > 0 else 0
-                new = frozenset(p.id for p in scene.paths if p.id not in before)
-                losses = self.optimise(scene, target, self.iterations, f"visual round {round_index}", new)
-                exhaustive = repeatable and not had_visual and 0 < added < wanted
-                repeat = (added, scene.clone(), list(losses)) if exhaustive and not last else None
+            added = self.add_paths(scene, wanted, picture, quantised, share) if wanted > 0 else 0
+            new = frozenset(p.id for p in scene.paths if p.id not in before)
+            losses = self.optimise(scene, target, self.iterations, f"visual round {round_index}", new)
             steps = len(losses)
             removed = merged = 0
             if not last and self.cleanup:
@@ -590,8 +581,6 @@ class VisualRefinement(Stage):
             # A round that began and ended with no visual path left the scene as it found it
             # (the structure is frozen): every middle round after it would be a copy.
             unchanged = repeatable and not had_visual and all(p.frozen for p in scene.paths)
-            if not unchanged:
-                repeat = None
             idle = not last and (unchanged or (
                 blocks is None and 0 < round_index and added > 0 and kept < self.skip_after_idle * added))
             history.append({"round": round_index, "added": added, "removed": removed, "merged": merged,

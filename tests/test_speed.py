@@ -224,27 +224,37 @@ def test_middle_rounds_after_the_first_that_keep_nothing_skip_to_the_last(monkey
         VisualRefinement(num_paths=4, skip_after_idle=2)
 
 
-def test_a_first_round_that_keeps_nothing_goes_to_the_last_with_the_same_result(monkeypatch):
+def _six_squares_picture():
+    from vector.raster import render_scene
+
+    picture = render_scene(simple_scene()).detach().numpy().copy()
+    for k, (y, x) in enumerate([(4, 4), (4, 36), (24, 6), (24, 40), (44, 8), (44, 42)]):
+        side = 12 - k  # distinct sizes: the regions rank the same way in every run
+        picture[y:y + side, x:x + side] = (0.1 + 0.12 * k, 0.2, 0.8 - 0.1 * k)
+    return picture.astype(np.float32)
+
+
+def test_a_budget_beyond_what_the_image_needs_gives_the_same_svg():
+    def refine(num_paths):
+        stage = VisualRefinement(num_paths=num_paths, rounds=2, iterations=5, cleanup_iterations=1)
+        return stage.run(scene=simple_scene().to_arrays(), image={"image": _six_squares_picture()})
+
+    # Six error regions: round 0 of a 10-path run would take 5 of them (0.6 of the 9 paths
+    # missing), that of a 30-path run all six; a share of the regions is the same for both.
+    small, large = refine(10), refine(30)
+    assert small["rounds"][0]["added"] == large["rounds"][0]["added"] == 3
+    assert len(small["scene_ids"]) < 10
+    for name in ("scene_points", "scene_fills"):
+        assert np.array_equal(np.asarray(small[name]), np.asarray(large[name])), name
+
+
+def test_a_first_round_that_keeps_nothing_goes_straight_to_the_last(monkeypatch):
     def remove_all_detail(stage, scene):  # as on an image that the structure already draws
         count = len(scene.paths)
         scene.paths = [p for p in scene.paths if p.frozen]
         return count - len(scene.paths)
 
-    optimised = []  # the rounds whose fidelity steps ran
-    step = VisualRefinement.optimise
-
-    def counted(stage, scene, target, steps, label, new=frozenset()):
-        if label.startswith("visual round"):
-            optimised.append(label)
-        return step(stage, scene, target, steps, label, new)
-
-    monkeypatch.setattr(VisualRefinement, "optimise", counted)
-    # Whatever skip_after_idle: each middle round would start from the same scene as round 0,
-    # and round 0 took both error regions, so the last round would take its very steps.
+    # Whatever skip_after_idle: each middle round would start from the same scene as round 0.
     result = _refine(monkeypatch, remove_all_detail, skip_after_idle=0.0)
     assert [r["round"] for r in result["rounds"]] == [0, 4]
-    assert optimised == ["visual round 0"]
-    alone = _refine(monkeypatch, remove_all_detail, rounds=1)  # the last round, with nothing before it
-    assert len(result["scene_ids"]) == len(alone["scene_ids"]) > 2
-    for name in ("scene_points", "scene_fills"):
-        assert np.array_equal(np.asarray(result[name]), np.asarray(alone[name])), name
+    assert len(result["scene_ids"]) > 2  # the last round adds its paths
