@@ -51,9 +51,10 @@ every path, so an image that is done before the budget keeps no nearly invisible
 less than this share of the paths it added shows that no error region is left that a path
 survives on; the remaining middle rounds, which would add and remove as many, are skipped
 and the last round follows. Round 0 adds the most paths (``add_fraction`` of the whole
-budget less the structure), so its share falls with the budget for the same survivors:
-judged on it, a 256-path run of the lime skipped after round 0 (10 of 135 kept) where the
-128-path run went on (13 of 58), and drew worse with more paths. A round that starts with
+budget less the structure, where the budget is short of the error regions), so its share
+can fall with the budget for the same survivors: judged on it, a 256-path run of the lime
+once skipped after round 0 (10 of 135 kept) where the 128-path run went on (13 of 58), and
+drew worse with more paths. A round that starts with
 no visual path and keeps none also skips to the last (whatever ``skip_after_idle``): it
 leaves the scene as it found it, so each middle round after it would repeat it exactly (a
 third of Stage II on an image the structure already draws). ``plateau_tolerance`` ends a
