@@ -54,11 +54,11 @@ and the last round follows. Round 0 adds the most paths (``add_fraction`` of the
 budget less the structure, where the budget is short of the error regions), so its share
 can fall with the budget for the same survivors: judged on it, a 256-path run of the lime
 once skipped after round 0 (10 of 135 kept) where the 128-path run went on (13 of 58), and
-drew worse with more paths. A round that starts with
-no visual path and keeps none also skips to the last (whatever ``skip_after_idle``): it
-leaves the scene as it found it, so each middle round after it would repeat it exactly (a
-third of Stage II on an image the structure already draws). ``plateau_tolerance`` ends a
-round's steps once the loss stops falling.
+drew worse with more paths. A round that starts with no visual path and keeps none also
+skips to the last (whatever ``skip_after_idle``): it leaves the scene as it found it, so
+each middle round after it would repeat it exactly (a third of Stage II on an image the
+structure already draws). ``plateau_tolerance`` ends a round's steps once the loss stops
+falling.
 """
 from __future__ import annotations
 
