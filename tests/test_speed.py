@@ -188,19 +188,20 @@ def test_stage_two_uses_the_same_paths_at_128_256_and_512_px(tmp_path):
     assert set(counts.values()) == {39}, counts
 
 
-def _two_regions_picture():
+def _painted(rectangles):
+    """The simple scene's render (64 px) with ``(y, x, height, width, rgb)`` rectangles on it."""
     from vector.raster import render_scene
 
     picture = render_scene(simple_scene()).detach().numpy().copy()
-    picture[10:20, 10:20] = (0.1, 0.2, 0.7)
-    picture[40:50, 30:44] = (0.7, 0.2, 0.1)
+    for y, x, height, width, colour in rectangles:
+        picture[y:y + height, x:x + width] = colour
     return picture.astype(np.float32)
 
 
 def _refine(monkeypatch, remover, **options):
     stage = VisualRefinement(**{"num_paths": 12, "rounds": 5, "iterations": 2, "cleanup_iterations": 1, **options})
     monkeypatch.setattr(stage, "remove_invisible", lambda scene: remover(stage, scene))
-    return stage.run(scene=simple_scene().to_arrays(), image={"image": _two_regions_picture()})
+    return stage.run(scene=simple_scene().to_arrays(), image={"image": _painted([(10, 10, 10, 10, (0.1, 0.2, 0.7)), (40, 30, 10, 14, (0.7, 0.2, 0.1))])})
 
 
 def test_middle_rounds_after_the_first_that_keep_nothing_skip_to_the_last(monkeypatch):
@@ -224,20 +225,14 @@ def test_middle_rounds_after_the_first_that_keep_nothing_skip_to_the_last(monkey
         VisualRefinement(num_paths=4, skip_after_idle=2)
 
 
-def _six_squares_picture():
-    from vector.raster import render_scene
-
-    picture = render_scene(simple_scene()).detach().numpy().copy()
-    for k, (y, x) in enumerate([(4, 4), (4, 36), (24, 6), (24, 40), (44, 8), (44, 42)]):
-        side = 12 - k  # distinct sizes: the regions rank the same way in every run
-        picture[y:y + side, x:x + side] = (0.1 + 0.12 * k, 0.2, 0.8 - 0.1 * k)
-    return picture.astype(np.float32)
-
-
 def test_a_budget_beyond_what_the_image_needs_gives_the_same_svg():
+    # Distinct sizes: the regions rank the same way in every run.
+    squares = _painted([(y, x, 12 - k, 12 - k, (0.1 + 0.12 * k, 0.2, 0.8 - 0.1 * k)) for k, (y, x)
+                        in enumerate([(4, 4), (4, 36), (24, 6), (24, 40), (44, 8), (44, 42)])])
+
     def refine(num_paths):
         stage = VisualRefinement(num_paths=num_paths, rounds=2, iterations=5, cleanup_iterations=1)
-        return stage.run(scene=simple_scene().to_arrays(), image={"image": _six_squares_picture()})
+        return stage.run(scene=simple_scene().to_arrays(), image={"image": squares})
 
     # Six error regions: round 0 of a 10-path run would take 5 of them (0.6 of the 9 paths
     # missing), that of a 30-path run all six; a share of the regions is the same for both.
