@@ -6,6 +6,9 @@ Stage II spends its paths on one-pixel slivers that patch the seams (white ones 
 background, dark ones along outlines) instead of on detail. A few Adam steps on the
 structure paths' points alone (fills kept), against the MSE of their composite with the
 input, move each edge onto the image's (not in the paper; ``refit.iterations=0`` skips it).
+The points an outline's trace put a pixel beyond the canvas border are held just outside
+it, within the prefilter's reach (``keep_in_reach``): there an edge of the image that
+crosses the border row partway is fitted too.
 ``lr_points`` is a step in px at 512. The paths stay frozen for Stage II. Output: the
 scene with the moved points, the colour stage's ``quantised`` image, ``refit_shift``
 (mean distance a point moved, px).
@@ -21,8 +24,52 @@ from pipeline import Stage, UserError
 from stages.images import check_filter
 
 
+# px beyond BORDER_PUSH: the control points of a cubic fitted along a run of pushed points
+# overshoot it by up to about this much (1.9 px out on the apple); they are still the
+# trace's. Points farther out shape a path beyond the canvas and stay free.
+OVERSHOOT = 1.5
+
+
+def held_near_the_canvas(points, contours, width: int, height: int) -> list:
+    """Which points (pixels) of each path ``keep_in_reach`` holds: boolean (K,) per path,
+    those inside the canvas or at most ``BORDER_PUSH + OVERSHOOT`` px beyond its border;
+    none of a path that covers the whole canvas (the backdrop, written as the SVG's
+    background). ``contours`` as ``vector.raster.coverage`` takes them."""
+    import torch
+
+    from vector.geometry import BORDER_PUSH
+    from vector.raster import coverage
+
+    with torch.no_grad():
+        cov = coverage(points, width, height, contours=contours)
+        held = []
+        for k, p in enumerate(points):
+            beyond = torch.maximum(-p, p - p.new_tensor([width, height])).amax(1)
+            backdrop = float(cov.dense(k).min()) >= 1.0 - 1e-3
+            held.append(torch.zeros_like(beyond, dtype=torch.bool) if backdrop else beyond <= BORDER_PUSH + OVERSHOOT)
+    return held
+
+
+def keep_in_reach(points, held, width: int, height: int) -> None:
+    """Bring the ``held`` points beyond the canvas back to just outside its border, in
+    place: as far out as keeps the border pixels covered in full yet inside the
+    prefilter's band (``vector.raster``), so that the loss still moves the edge. Traced a
+    pixel out, no pixel sees it, and an edge of the image that crosses the border row
+    partway would stay covered in full (Stage II then mends it with slivers)."""
+    import torch
+
+    from vector.raster import filter_radius
+
+    reach = max(filter_radius() - 0.5, 0.0) / 2  # px: the border pixel's centre stays in the band
+    with torch.no_grad():
+        for p, h in zip(points, held):
+            if h.any():
+                p[h, 0] = p[h, 0].clamp(-reach, width + reach)
+                p[h, 1] = p[h, 1].clamp(-reach, height + reach)
+
+
 class StructureRefit(Stage):
-    VERSION = 1
+    VERSION = 2
     LIBRARIES = ("torch", "numpy")
 
     def __init__(self, iterations: int = 30, lr_points: float = 0.2, betas=(0.9, 0.9), eps: float = 1e-6,
@@ -56,6 +103,8 @@ class StructureRefit(Stage):
             optimizer = Adam(points, lr=self.lr_points * length_scale(image["image"]),
                              betas=self.betas, eps=self.eps)
             with prefilter_for(image["image"], self.filter_radius, self.filter_radius_photo):
+                held = held_near_the_canvas(points, [p.contours for p in paths.paths], paths.width, paths.height)
+                keep_in_reach(points, held, paths.width, paths.height)
                 for _ in tqdm(range(self.iterations), desc="structure refit", leave=False, disable=None):
                     optimizer.zero_grad()
                     cov = coverage(points, paths.width, paths.height, ids=[p.id for p in paths.paths],
@@ -63,6 +112,7 @@ class StructureRefit(Stage):
                     loss = mse_loss(composite(cov, fills, background), target)
                     loss.backward()
                     optimizer.step()
+                    keep_in_reach(points, held, paths.width, paths.height)
             for path, moved in zip(paths.paths, points):
                 path.points = moved.detach()
         shift = float(np.mean([(p.points - s).norm(dim=1).mean().item() for p, s in zip(paths.paths, start)])) if len(paths) else 0.0

@@ -62,3 +62,30 @@ def test_the_refit_optimises_under_its_prefilter():
              for r in (None, 0.6, 2.0)]
     assert np.array_equal(moved[0]["scene_points"], moved[1]["scene_points"])
     assert not np.allclose(moved[1]["scene_points"], moved[2]["scene_points"])
+
+
+def test_the_refit_reaches_an_edge_that_crosses_the_border_row_partway():
+    """A mask that reaches the canvas border is traced a pixel beyond it, where no pixel sees
+    the edge; where the image's edge lies inside the border row the refit must still move it
+    there, and keep the border pixels that the shape covers fully covered."""
+    from vector.geometry import polygon_to_points
+
+    size = 32
+    rectangle = lambda x0, y0, x1, y1: polygon_to_points([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])  # noqa: E731
+    image = Scene(size, size)
+    image.append(square(-1, -1, size + 2), (1.0, 1.0, 1.0, 1.0), layer=0)
+    # From the left border (covered in full) to 0.4 px short of the bottom one.
+    image.append(rectangle(-1.0, 12.0, 20.0, size - 0.4), (0.2, 0.3, 0.7, 1.0), layer=1)
+    target = render_scene(image).detach().numpy()
+    traced = image.clone()
+    traced.paths[1].points = rectangle(-1.0, 12.0, 20.0, size + 1.0)  # the mask's trace: the last row in full
+    traced.freeze()
+    out = StructureRefit(iterations=40, lr_points=0.4).run(scene={**traced.to_arrays(), "quantised": target},
+                                                           image={"image": target})
+    fitted = Scene.from_arrays(out)
+    drawn = render_scene(fitted).detach().numpy()
+    last_row = lambda picture: float(np.abs(picture[-1, :20] - target[-1, :20]).mean())  # noqa: E731
+    assert last_row(drawn) < 0.25 * last_row(render_scene(traced).detach().numpy())
+    assert float(fitted.paths[1].points[:, 1].max()) < size  # the bottom edge came back inside
+    assert np.abs(drawn[12:-1, 0] - target[12:-1, 0]).max() < 0.01  # the left border column stays covered
+    assert torch.equal(fitted.paths[0].points, traced.paths[0].points)  # the backdrop is left as it is

@@ -16,11 +16,13 @@ import math
 import numpy as np
 import torch
 
+from vector.geometry import BORDER_PUSH
+
 
 def _closed_contour(mask: np.ndarray, origin: tuple[int, int] = (0, 0), canvas: tuple[int, int] | None = None) -> np.ndarray:
     """The longest closed boundary of a boolean mask as (K, 2) x, y pixel points (a pixel's
-    centre at +0.5), points on the canvas border pushed one pixel beyond it so that the
-    border pixels are covered fully. The mask may be a crop of the canvas: ``origin`` is
+    centre at +0.5), points on the canvas border pushed ``BORDER_PUSH`` px beyond it so that
+    the border pixels are covered fully. The mask may be a crop of the canvas: ``origin`` is
     the canvas pixel (x, y) of its first pixel and ``canvas`` the canvas's (H, W)."""
     from skimage.measure import find_contours
 
@@ -29,10 +31,10 @@ def _closed_contour(mask: np.ndarray, origin: tuple[int, int] = (0, 0), canvas: 
     contour = max(contours, key=len)[:-1]  # find_contours repeats the first point at the end
     points = np.stack([contour[:, 1] - 0.5 + origin[0], contour[:, 0] - 0.5 + origin[1]], axis=1)
     x, y = points[:, 0], points[:, 1]
-    x[x <= 0.01] = -1.0
-    x[x >= width - 0.01] = width + 1.0
-    y[y <= 0.01] = -1.0
-    y[y >= height - 0.01] = height + 1.0
+    x[x <= 0.01] = -BORDER_PUSH
+    x[x >= width - 0.01] = width + BORDER_PUSH
+    y[y <= 0.01] = -BORDER_PUSH
+    y[y >= height - 0.01] = height + BORDER_PUSH
     if _area(points) < 0:  # one orientation for every outline
         points = points[::-1].copy()
     return points

@@ -8,6 +8,11 @@ import cv2
 import numpy as np
 import torch
 
+# px: how far beyond the canvas border an outline traced from a mask that reaches the border
+# is put, so that a viewer covers the border pixels fully. No pixel sees an edge there, so
+# an optimisation cannot move it (the refit brings it back within reach: stages.refit).
+BORDER_PUSH = 1.0
+
 
 def polygon_to_points(vertices: Iterable) -> torch.Tensor:
     """Closed polygon (V, 2) pixels -> (3V, 2) cubic points, each edge a straight segment.
@@ -103,8 +108,8 @@ def mask_to_polygon(mask: np.ndarray, epsilon: float, bridge_width: int = 3) -> 
     Pieces are joined by ``bridge_width`` px lines between their closest points, holes are
     slit open to the outside, the outer boundary is traced and simplified by Douglas-Peucker
     with tolerance ``epsilon`` px. Vertices sit on boundary pixel centres; those on the
-    canvas border are pushed one pixel beyond it, so a mask that reaches the border covers
-    the border pixels fully. Raises ``ValueError`` for an empty mask.
+    canvas border are pushed ``BORDER_PUSH`` px beyond it, so a mask that reaches the border
+    covers the border pixels fully. Raises ``ValueError`` for an empty mask.
     """
     mask = np.ascontiguousarray(mask, dtype=np.uint8)
     if not mask.any():
@@ -122,10 +127,10 @@ def mask_to_polygon(mask: np.ndarray, epsilon: float, bridge_width: int = 3) -> 
         (cx, cy), (w, h), angle = cv2.minAreaRect(contour.reshape(-1, 2).astype(np.float32))
         vertices = cv2.boxPoints(((cx, cy), (w + 1.0, h + 1.0), angle)).astype(np.float64) + 0.5
     x, y = vertices[:, 0], vertices[:, 1]
-    x[x <= 0.5] = -1.0
-    x[x >= width - 0.5] = width + 1.0
-    y[y <= 0.5] = -1.0
-    y[y >= height - 0.5] = height + 1.0
+    x[x <= 0.5] = -BORDER_PUSH
+    x[x >= width - 0.5] = width + BORDER_PUSH
+    y[y <= 0.5] = -BORDER_PUSH
+    y[y >= height - 0.5] = height + BORDER_PUSH
     return vertices
 
 
