@@ -7,6 +7,7 @@ import torch
 
 from shapes import square
 from stages.refit import StructureRefit
+from vector.geometry import polygon_to_points
 from vector.raster import render_scene
 from vector.scene import Scene
 
@@ -68,8 +69,6 @@ def test_the_refit_reaches_an_edge_that_crosses_the_border_row_partway():
     """A mask that reaches the canvas border is traced a pixel beyond it, where no pixel sees
     the edge; where the image's edge lies inside the border row the refit must still move it
     there, and keep the border pixels that the shape covers fully covered."""
-    from vector.geometry import polygon_to_points
-
     size = 32
     rectangle = lambda x0, y0, x1, y1: polygon_to_points([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])  # noqa: E731
     image = Scene(size, size)
@@ -89,3 +88,17 @@ def test_the_refit_reaches_an_edge_that_crosses_the_border_row_partway():
     assert float(fitted.paths[1].points[:, 1].max()) < size  # the bottom edge came back inside
     assert np.abs(drawn[12:-1, 0] - target[12:-1, 0]).max() < 0.01  # the left border column stays covered
     assert torch.equal(fitted.paths[0].points, traced.paths[0].points)  # the backdrop is left as it is
+
+
+def test_only_the_points_a_trace_pushed_past_the_border_are_held():
+    from stages.refit import OVERSHOOT, held_near_the_canvas
+    from vector.geometry import BORDER_PUSH
+
+    reach = BORDER_PUSH + OVERSHOOT
+    # A triangle on a 32 px canvas: a vertex inside, one just within reach below the
+    # bottom border and one beyond it (a shape that goes on past the canvas).
+    shape = polygon_to_points([[8.0, 8.0], [20.0, 32 + reach - 0.1], [4.0, 32 + reach + 0.5]])
+    held, = held_near_the_canvas([shape], [None], 32, 32)
+    assert held[0] and held[3] and not held[6]  # the anchors (points 0, 3, 6)
+    backdrop, = held_near_the_canvas([square(-1, -1, 34)], [None], 32, 32)
+    assert not backdrop.any()
