@@ -30,42 +30,41 @@ from stages.images import check_filter
 OVERSHOOT = 1.5
 
 
-def held_near_the_canvas(points, contours, width: int, height: int) -> list:
-    """Which points (pixels) of each path ``keep_in_reach`` holds: boolean (K,) per path,
-    those inside the canvas or at most ``BORDER_PUSH + OVERSHOOT`` px beyond its border;
-    none of a path that covers the whole canvas (the backdrop, written as the SVG's
-    background). ``contours`` as ``vector.raster.coverage`` takes them."""
+def canvas_bounds(points, contours, width: int, height: int) -> list:
+    """Where ``keep_in_reach`` holds each path's points (pixels): a (low, high) pair of (K, 2)
+    tensors per path. The points inside the canvas or at most ``BORDER_PUSH + OVERSHOOT`` px
+    beyond its border are held within ``reach`` of it: as far out as keeps the border
+    pixels covered in full yet inside the prefilter's band (``vector.raster``, the radius in
+    force), so that the loss still moves an edge there. Other points, and every point of a
+    path covering the whole canvas (the backdrop, written as the SVG's background), are
+    free (infinite bounds). ``contours`` as ``vector.raster.coverage`` takes them."""
     import torch
 
     from vector.geometry import BORDER_PUSH
-    from vector.raster import coverage
-
-    with torch.no_grad():
-        cov = coverage(points, width, height, contours=contours)
-        held = []
-        for k, p in enumerate(points):
-            beyond = torch.maximum(-p, p - p.new_tensor([width, height])).amax(1)
-            backdrop = float(cov.dense(k).min()) >= 1.0 - 1e-3
-            held.append(torch.zeros_like(beyond, dtype=torch.bool) if backdrop else beyond <= BORDER_PUSH + OVERSHOOT)
-    return held
-
-
-def keep_in_reach(points, held, width: int, height: int) -> None:
-    """Bring the ``held`` points beyond the canvas back to just outside its border, in
-    place: as far out as keeps the border pixels covered in full yet inside the
-    prefilter's band (``vector.raster``), so that the loss still moves the edge. Traced a
-    pixel out, no pixel sees it, and an edge of the image that crosses the border row
-    partway would stay covered in full (Stage II then mends it with slivers)."""
-    import torch
-
-    from vector.raster import filter_radius
+    from vector.raster import coverage, filter_radius
 
     reach = max(filter_radius() - 0.5, 0.0) / 2  # px: the border pixel's centre stays in the band
+    bounds = []
     with torch.no_grad():
-        for p, h in zip(points, held):
-            if h.any():
-                p[h, 0] = p[h, 0].clamp(-reach, width + reach)
-                p[h, 1] = p[h, 1].clamp(-reach, height + reach)
+        cov = coverage(points, width, height, contours=contours)
+        for k, p in enumerate(points):
+            size = p.new_tensor([width, height])
+            beyond = torch.maximum(-p, p - size).amax(1, keepdim=True)
+            held = (beyond <= BORDER_PUSH + OVERSHOOT) & (float(cov.dense(k).min()) < 1.0 - 1e-3)
+            infinite = torch.full_like(p, float("inf"))
+            bounds.append((torch.where(held, -reach, -infinite), torch.where(held, size + reach, infinite)))
+    return bounds
+
+
+def keep_in_reach(points, bounds) -> None:
+    """Clamp each path's points (pixels) into its ``canvas_bounds``, in place. Traced a pixel
+    beyond the border, no pixel sees an edge, and one of the image that crosses the border
+    row partway would stay covered in full (Stage II then mends it with slivers)."""
+    import torch
+
+    with torch.no_grad():
+        for p, (low, high) in zip(points, bounds):
+            torch.clamp(p, low, high, out=p)
 
 
 class StructureRefit(Stage):
@@ -103,8 +102,8 @@ class StructureRefit(Stage):
             optimizer = Adam(points, lr=self.lr_points * length_scale(image["image"]),
                              betas=self.betas, eps=self.eps)
             with prefilter_for(image["image"], self.filter_radius, self.filter_radius_photo):
-                held = held_near_the_canvas(points, [p.contours for p in paths.paths], paths.width, paths.height)
-                keep_in_reach(points, held, paths.width, paths.height)
+                bounds = canvas_bounds(points, [p.contours for p in paths.paths], paths.width, paths.height)
+                keep_in_reach(points, bounds)
                 for _ in tqdm(range(self.iterations), desc="structure refit", leave=False, disable=None):
                     optimizer.zero_grad()
                     cov = coverage(points, paths.width, paths.height, ids=[p.id for p in paths.paths],
@@ -112,7 +111,7 @@ class StructureRefit(Stage):
                     loss = mse_loss(composite(cov, fills, background), target)
                     loss.backward()
                     optimizer.step()
-                    keep_in_reach(points, held, paths.width, paths.height)
+                    keep_in_reach(points, bounds)
             for path, moved in zip(paths.paths, points):
                 path.points = moved.detach()
         shift = float(np.mean([(p.points - s).norm(dim=1).mean().item() for p, s in zip(paths.paths, start)])) if len(paths) else 0.0

@@ -91,14 +91,16 @@ def test_the_refit_reaches_an_edge_that_crosses_the_border_row_partway():
 
 
 def test_only_the_points_a_trace_pushed_past_the_border_are_held():
-    from stages.refit import OVERSHOOT, held_near_the_canvas
+    from stages.refit import OVERSHOOT, canvas_bounds
     from vector.geometry import BORDER_PUSH
 
     reach = BORDER_PUSH + OVERSHOOT
     # A triangle on a 32 px canvas: a vertex inside, one just within reach below the
     # bottom border and one beyond it (a shape that goes on past the canvas).
     shape = polygon_to_points([[8.0, 8.0], [20.0, 32 + reach - 0.1], [4.0, 32 + reach + 0.5]])
-    held, = held_near_the_canvas([shape], [None], 32, 32)
+    (low, high), = canvas_bounds([shape], [None], 32, 32)
+    held = torch.isfinite(high[:, 1])
     assert held[0] and held[3] and not held[6]  # the anchors (points 0, 3, 6)
-    backdrop, = held_near_the_canvas([square(-1, -1, 34)], [None], 32, 32)
-    assert not backdrop.any()
+    assert torch.all(high[held] < 32.5) and torch.all(low[held] > -0.5)
+    (low, high), = canvas_bounds([square(-1, -1, 34)], [None], 32, 32)
+    assert not torch.isfinite(high).any()  # the backdrop
