@@ -15,6 +15,7 @@ scene with the moved points, the colour stage's ``quantised`` image, ``refit_shi
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -30,20 +31,35 @@ from stages.images import check_filter
 OVERSHOOT = 1.5
 
 
+# The share of a border pixel that a shape held just beyond the border still covers, under
+# the rasterizer's prefilter; a viewer covers it in full.
+BORDER_COVERAGE = 0.995
+
+
+def border_reach(radius: float) -> float:
+    """How far (px) beyond the canvas border an edge leaves the border pixels covered by
+    ``BORDER_COVERAGE`` under a prefilter of half width ``radius`` px: the centre of a border
+    pixel, half a pixel in, lies at the distance where smoothstep reaches that coverage
+    (``vector.raster``). 0 where the band is too narrow for that (``radius`` of about 0.5)."""
+    # The inverse of smoothstep y = 3s^2 - 2s^3 on [0, 1].
+    s = 0.5 - math.sin(math.asin(1.0 - 2.0 * BORDER_COVERAGE) / 3.0)
+    return max(radius * (2.0 * s - 1.0) - 0.5, 0.0)
+
+
 def canvas_bounds(points, contours, width: int, height: int) -> list:
     """Where ``keep_in_reach`` holds each path's points (pixels): a (low, high) pair of (K, 2)
     tensors per path. The points inside the canvas or at most ``BORDER_PUSH + OVERSHOOT`` px
-    beyond its border are held within ``reach`` of it: as far out as keeps the border
-    pixels covered in full yet inside the prefilter's band (``vector.raster``, the radius in
-    force), so that the loss still moves an edge there. Other points, and every point of a
-    path covering the whole canvas (the backdrop, written as the SVG's background), are
-    free (infinite bounds). ``contours`` as ``vector.raster.coverage`` takes them."""
+    beyond its border are held within ``border_reach`` of it (for the prefilter in force):
+    the border pixels stay covered, yet inside the prefilter's band, so that the loss still
+    moves an edge there. Other points, and every point of a path covering the whole canvas
+    (the backdrop, written as the SVG's background), are free (infinite bounds).
+    ``contours`` as ``vector.raster.coverage`` takes them."""
     import torch
 
     from vector.geometry import BORDER_PUSH
     from vector.raster import coverage, filter_radius
 
-    reach = max(filter_radius() - 0.5, 0.0) / 2  # px: the border pixel's centre stays in the band
+    reach = border_reach(filter_radius())
     bounds = []
     with torch.no_grad():
         cov = coverage(points, width, height, contours=contours)

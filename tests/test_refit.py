@@ -104,3 +104,15 @@ def test_only_the_points_a_trace_pushed_past_the_border_are_held():
     assert torch.all(high[held] < 32.5) and torch.all(low[held] > -0.5)
     (low, high), = canvas_bounds([square(-1, -1, 34)], [None], 32, 32)
     assert not torch.isfinite(high).any()  # the backdrop
+
+
+@pytest.mark.parametrize("radius", [0.6, 1.2])
+def test_a_shape_held_at_the_border_covers_the_border_pixels_nearly_fully(radius):
+    from stages.refit import BORDER_COVERAGE, border_reach
+    from vector.raster import coverage, prefilter
+
+    reach = border_reach(radius)
+    with prefilter(radius):
+        cov = coverage([square(-reach, -reach, 32 + 2 * reach)], 32, 32).dense(0)
+    assert 0 < reach < radius
+    assert abs(float(cov[16, 0]) - BORDER_COVERAGE) < 1e-3 and abs(float(cov[0, 16]) - BORDER_COVERAGE) < 1e-3
