@@ -66,7 +66,7 @@ def canvas_bounds(points, contours, width: int, height: int) -> list:
         for k, p in enumerate(points):
             size = p.new_tensor([width, height])
             beyond = torch.maximum(-p, p - size).amax(1, keepdim=True)
-            held = (beyond <= BORDER_PUSH + OVERSHOOT) & (float(cov.dense(k).min()) < 1.0 - 1e-3)
+            held = (beyond <= BORDER_PUSH + OVERSHOOT) & (not cov.covers_canvas(k))
             infinite = torch.full_like(p, float("inf"))
             bounds.append((torch.where(held, -reach, -infinite), torch.where(held, size + reach, infinite)))
     return bounds

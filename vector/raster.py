@@ -102,6 +102,13 @@ class Coverage:
             full[y0:y1, x0:x1] = self.crop(k)
         return full
 
+    def covers_canvas(self, k: int) -> bool:
+        """Whether path ``k`` covers every pixel of the canvas fully (to within 1e-3): a
+        backdrop, which the SVG writes as its background (``vector.svg.split_backdrop``)."""
+        if tuple(self.boxes[k]) != (0, 0, self.width, self.height):
+            return False
+        return float(self.crop(k).detach().min()) >= 1.0 - 1e-3
+
     def only(self, keep: Sequence[bool]) -> "Coverage":
         """The same coverage with the paths not in ``keep`` left out of compositing."""
         boxes = [box if flag else (0, 0, 0, 0) for box, flag in zip(self.boxes, keep)]

@@ -72,9 +72,8 @@ def split_backdrop(scene: Scene, background=(1.0, 1.0, 1.0), fill_rule: str = "n
         return scene, background
     first = scene.paths[0]
     with torch.no_grad():
-        cover = scene_coverage(Scene(scene.width, scene.height, [first]), fill_rule).dense(0)
-    if float(cover.min()) < 1.0 - 1e-3:
-        return scene, background
+        if not scene_coverage(Scene(scene.width, scene.height, [first]), fill_rule).covers_canvas(0):
+            return scene, background
     rest = scene.select(lambda path: path is not first)
     rest.display = scene.display
     return rest, tuple(float(c) for c in first.fill[:3].detach().cpu())
