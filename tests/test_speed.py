@@ -201,7 +201,8 @@ def _painted(rectangles):
 def _refine(monkeypatch, remover, **options):
     stage = VisualRefinement(**{"num_paths": 12, "rounds": 5, "iterations": 2, "cleanup_iterations": 1, **options})
     monkeypatch.setattr(stage, "remove_invisible", lambda scene: remover(stage, scene))
-    return stage.run(scene=simple_scene().to_arrays(), image={"image": _painted([(10, 10, 10, 10, (0.1, 0.2, 0.7)), (40, 30, 10, 14, (0.7, 0.2, 0.1))])})
+    picture = _painted([(10, 10, 10, 10, (0.1, 0.2, 0.7)), (40, 30, 10, 14, (0.7, 0.2, 0.1))])
+    return stage.run(scene=simple_scene().to_arrays(), image={"image": picture})
 
 
 def test_middle_rounds_after_the_first_that_keep_nothing_skip_to_the_last(monkeypatch):
