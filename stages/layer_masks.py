@@ -102,7 +102,7 @@ def inscribed_radius(mask: np.ndarray) -> float:
 
 
 class LayerMasks(Stage):
-    VERSION = 6  # 6: a shape's rim joins the shape
+    VERSION = 7  # 7: on a plain background, no mask duplicates the background
     LIBRARIES = ("numpy", "scipy")
 
     def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5,
@@ -132,9 +132,12 @@ class LayerMasks(Stage):
         self.inside_fraction = float(inside_fraction)
         self.background_share = float(background_share)
 
-    def place(self, candidate: BoxedMask, layers: list[list[BoxedMask]]) -> tuple[int | None, BoxedMask | None]:
+    def place(self, candidate: BoxedMask, layers: list[list[BoxedMask]],
+              backdrop_object: bool = False) -> tuple[int | None, BoxedMask | None]:
         """(the layer ``candidate`` joins, ``len(layers)`` = a new front layer, or None to drop
-        it; the front-most mask it lies inside, None for none)."""
+        it; the front-most mask it lies inside, None for none). ``backdrop_object``: the
+        candidate is not the background whatever share of the canvas it covers, so it is
+        never a duplicate of layer 0's full-canvas mask."""
         layer, container = 0, None
         while layer < len(layers):
             inside = False
@@ -144,7 +147,8 @@ class LayerMasks(Stage):
                 if shared == 0:
                     continue
                 union = candidate.area + other.area - shared
-                if shared / union > self.duplicate_iou:
+                duplicate = not (backdrop_object and layer == 0)
+                if duplicate and shared / union > self.duplicate_iou:
                     return None, None
                 if shared / other.area >= self.swallow_fraction and candidate.area > other.area:
                     return None, None
@@ -324,7 +328,11 @@ class LayerMasks(Stage):
                 continue
             if rim and on_background >= candidate.area and inscribed_radius(candidate.crop) < rim:
                 continue
-            layer, container = self.place(candidate, layers)
+            # On a plain background the background path draws the plain background, and a mask
+            # that is not mostly on it is an object, however much of the canvas it covers (a
+            # face filling 78 % of an emoji's canvas): as the duplicate of the full-canvas
+            # mask it would be dropped, and the structure would have no face.
+            layer, container = self.place(candidate, layers, backdrop_object=bool(plain.any()))
             if layer is None:
                 continue
             inside_of[index] = -1 if container is None or container is background else placed[id(container)]

@@ -141,6 +141,22 @@ def test_layering_leaves_the_background_to_the_background_path():
     assert np.array_equal(kept[1], spilled & ~white) and (kept[1] & face).sum() == (spilled & face).sum()
 
 
+def test_a_face_filling_most_of_the_canvas_is_an_object_not_a_copy_of_the_background():
+    """An emoji's face covers 78 % of its canvas: more than ``duplicate_iou`` of the full-canvas
+    mask. On a plain background it is still an object (the paper's rule, with no plain
+    background, takes it for the background and drops it)."""
+    image = np.ones((SIZE, SIZE, 3), np.float32)
+    face, eye = disc(64, 64, 64), disc(50, 44, 6)
+    image[face], image[eye] = (0.95, 0.8, 0.2), (0.15, 0.1, 0.1)
+    assert face.sum() > 0.7 * face.size
+    segmented = {"masks": pack(np.stack([face, eye])), "mask_level": np.zeros(2, np.int64), "canvas": [SIZE, SIZE]}
+    out = LayerMasks(plain_background=0.1).run(masks=segmented, image={"image": image})
+    kept = load_masks(out)
+    assert len(kept) == 3 and np.array_equal(kept[1], face) and out["mask_layer"].tolist() == [0, 1, 2]
+    kept = load_masks(LayerMasks().run(masks=segmented, image={"image": image}))
+    assert len(kept) == 2 and np.array_equal(kept[1], eye)  # off: the face is dropped as the background
+
+
 def test_what_the_background_cut_leaves_under_min_area_is_left_out():
     # A rim just outside the face (the anti-aliased edge a fine level keeps) mostly lies on
     # the plain background; the few pixels the cut leaves of it are not a shape.
