@@ -4,7 +4,9 @@ Layer 0 holds only the full-canvas background mask. Each mask U, in segmentation
 (most simplified level first, largest first), walks the layers from the back; against
 each mask M of a layer, with I = |U and M|:
 
-- I / |U or M| > ``duplicate_iou``: U duplicates M, drop U;
+- I / |U or M| > ``duplicate_iou``: U duplicates M, drop U (with ``plain_background``, where
+  the image has one, never M the full-canvas mask: the background path draws the plain
+  background, and U, not mostly on it, is an object however large);
 - I / |M| >= ``swallow_fraction`` and |U| > |M|: U swallows most of a mask from a coarser
   level, drop U;
 - I / |U| >= ``inside_fraction`` and |U| < |M|: U lies inside M, try the next layer (a new
