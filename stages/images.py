@@ -58,18 +58,40 @@ def total_variation(image: np.ndarray) -> float:
     return float(np.abs(np.diff(image, axis=0)).mean() + np.abs(np.diff(image, axis=1)).mean())
 
 
+# RGB distance within which a colour is the background's own shade whatever area it covers
+# (a gradient of a few 8-bit steps); beyond it, a flat patch within the tolerance is a shape.
+SAME_SHADE = 0.04
+
+
 def plain_background(image: np.ndarray, tolerance: float, min_border_share: float = 0.5) -> np.ndarray:
     """The plain background of an (H, W, 3) image in [0, 1], boolean (H, W): the pixels
     4-connected to the canvas border through pixels within ``tolerance`` (RGB distance) of
-    the border's commonest colour. Empty when that colour holds less than
-    ``min_border_share`` of the border pixels (a photo whose objects run off the edges)."""
+    the border's commonest colour, but for flat patches of another colour (at least 3 x 3
+    px of one 8-bit colour, farther than ``SAME_SHADE`` from it). Empty when that colour
+    holds less than ``min_border_share`` of the border pixels (a photo whose objects run off
+    the edges)."""
     from scipy import ndimage
 
     frame = np.concatenate([image[0], image[-1], image[1:-1, 0], image[1:-1, -1]])
     codes = np.round(frame * 31).astype(np.int64) @ np.array([1024, 32, 1])  # 5 bits a channel
     values, counts = np.unique(codes, return_counts=True)
     common = frame[codes == values[int(np.argmax(counts))]].mean(0)
-    close = np.linalg.norm(image - common, axis=-1) <= tolerance
+    distance = np.linalg.norm(image - common, axis=-1)
+    close = distance <= tolerance
+    # The tolerance is for the anti-aliased ramp along the objects' edges, a pixel or two
+    # wide. A shape of one flat colour within it (a pale wing drawn half transparent on white,
+    # a white of #F5F8FA on #FFFFFF) is an object: a pixel of a 3 x 3 block of one exact
+    # colour farther than SAME_SHADE from the border's is not background.
+    shades = close & (distance > SAME_SHADE)
+    if shades.any():
+        colour = np.round(image * 255).astype(np.int64) @ np.array([65536, 256, 1])
+        uniform = np.zeros_like(shades)
+        uniform[1:-1, 1:-1] = shades[1:-1, 1:-1]
+        centre = colour[1:-1, 1:-1]
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                uniform[1:-1, 1:-1] &= colour[1 + dy:colour.shape[0] - 1 + dy, 1 + dx:colour.shape[1] - 1 + dx] == centre
+        close &= ~ndimage.binary_dilation(uniform, np.ones((3, 3), bool))
     if close[0].sum() + close[-1].sum() + close[1:-1, 0].sum() + close[1:-1, -1].sum() < min_border_share * len(frame):
         return np.zeros(image.shape[:2], bool)
     labels, _ = ndimage.label(close)

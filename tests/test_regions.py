@@ -127,6 +127,20 @@ def test_plain_background_is_the_border_colour_connected_to_the_border():
     assert not plain_background(noisy, 0.1).any()  # no colour dominates the border
 
 
+def test_a_pale_flat_shape_on_white_is_not_background():
+    """A wing of #F5F8FA on white lies within the tolerance of the border's colour; a flat
+    patch of it is a shape. A line of that colour one pixel wide (an anti-aliased edge) and
+    a shade within SAME_SHADE of white stay background."""
+    image = np.ones((SIZE, SIZE, 3), np.float32)
+    wing, ramp, shade = disc(40, 40, 20), (yy == 90) & (xx >= 10) & (xx < 110), disc(100, 100, 12) & ~(yy == 90)
+    image[wing | ramp] = np.array([0xF5, 0xF8, 0xFA]) / 255
+    image[shade] = 0.985
+    assert (np.linalg.norm(image[wing] - 1, axis=-1) < 0.1).all()
+    background = plain_background(image, 0.1)
+    assert not background[wing].any() and background[ramp].all() and background[shade].all()
+    assert background[~wing].all()
+
+
 def test_layering_leaves_the_background_to_the_background_path():
     image = face_image()
     face, white = disc(50, 50, 36), plain_background(image, 0.1)
