@@ -66,16 +66,26 @@ SAME_SHADE = 0.04
 def plain_background(image: np.ndarray, tolerance: float, min_border_share: float = 0.5) -> np.ndarray:
     """The plain background of an (H, W, 3) image in [0, 1], boolean (H, W): the pixels
     4-connected to the canvas border through pixels within ``tolerance`` (RGB distance) of
-    the border's commonest colour, but for flat patches of another colour (at least 3 x 3
-    px of one 8-bit colour, farther than ``SAME_SHADE`` from it). Empty when that colour
-    holds less than ``min_border_share`` of the border pixels (a photo whose objects run off
-    the edges)."""
+    the background's colour, but for flat patches of another colour (at least 3 x 3 px of
+    one 8-bit colour, farther than ``SAME_SHADE`` from it). On flat artwork whose four
+    corners share a colour (within ``SAME_SHADE``), that is the background's colour;
+    otherwise the border's commonest colour is, and the plain background is empty when that
+    colour holds less than ``min_border_share`` of the border pixels (a photo whose objects
+    run off the edges)."""
     from scipy import ndimage
 
+    from stages.segment import is_flat
+
     frame = np.concatenate([image[0], image[-1], image[1:-1, 0], image[1:-1, -1]])
-    codes = np.round(frame * 31).astype(np.int64) @ np.array([1024, 32, 1])  # 5 bits a channel
-    values, counts = np.unique(codes, return_counts=True)
-    common = frame[codes == values[int(np.argmax(counts))]].mean(0)
+    corners = np.asarray(image)[[0, 0, -1, -1], [0, -1, 0, -1]].astype(np.float64)
+    if np.linalg.norm(corners - corners[0], axis=-1).max() <= SAME_SHADE and is_flat(image):
+        # Flat artwork shows its background in all four corners, even where a shape runs
+        # along most of the border (a button's rounded square): that shape is an object.
+        common, min_border_share = corners.mean(0), 0.0
+    else:
+        codes = np.round(frame * 31).astype(np.int64) @ np.array([1024, 32, 1])  # 5 bits a channel
+        values, counts = np.unique(codes, return_counts=True)
+        common = frame[codes == values[int(np.argmax(counts))]].mean(0)
     distance = np.linalg.norm(image - common, axis=-1)
     close = distance <= tolerance
     # The tolerance is for the anti-aliased ramp along the objects' edges, a pixel or two

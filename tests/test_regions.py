@@ -141,6 +141,23 @@ def test_a_pale_flat_shape_on_white_is_not_background():
     assert background[~wing].all()
 
 
+def test_a_button_along_the_whole_border_is_an_object_in_front_of_the_white_corners():
+    """A blue square with rounded corners fills the canvas to its edges: blue holds most of
+    the border, yet the four white corners are the background, and the square an object."""
+    image = np.ones((SIZE, SIZE, 3), np.float32)
+    corner = 16
+    square = np.ones((SIZE, SIZE), bool)
+    for cy, cx in ((corner, corner), (corner, SIZE - corner), (SIZE - corner, corner), (SIZE - corner, SIZE - corner)):
+        outside = ((yy < corner) if cy == corner else (yy >= SIZE - corner)) & ((xx < corner) if cx == corner else (xx >= SIZE - corner))
+        square &= ~(outside & ~disc(cy, cx, corner))
+    image[square] = (0.2, 0.5, 0.8)
+    background = plain_background(image, 0.1)
+    assert background[0, 0] and background[-1, -1] and np.array_equal(background, ~square)
+    grain = np.random.default_rng(0).normal(0, 0.01, image.shape).astype(np.float32)
+    photo = plain_background(np.clip(image + grain, 0, 1), 0.1)
+    assert photo[SIZE // 2, 0] and not photo[0, 0]  # not flat: the border's commonest colour
+
+
 def test_layering_leaves_the_background_to_the_background_path():
     image = face_image()
     face, white = disc(50, 50, 36), plain_background(image, 0.1)
