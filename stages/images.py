@@ -74,7 +74,7 @@ def plain_background(image: np.ndarray, tolerance: float, min_border_share: floa
     run off the edges)."""
     from scipy import ndimage
 
-    from stages.segment import is_flat
+    from stages.segment import colour_labels, is_flat
 
     frame = np.concatenate([image[0], image[-1], image[1:-1, 0], image[1:-1, -1]])
     corners = np.asarray(image)[[0, 0, -1, -1], [0, -1, 0, -1]].astype(np.float64)
@@ -91,17 +91,12 @@ def plain_background(image: np.ndarray, tolerance: float, min_border_share: floa
     # The tolerance is for the anti-aliased ramp along the objects' edges, a pixel or two
     # wide. A shape of one flat colour within it (a pale wing drawn half transparent on white,
     # a white of #F5F8FA on #FFFFFF) is an object: a pixel of a 3 x 3 block of one exact
-    # colour farther than SAME_SHADE from the border's is not background.
+    # colour farther than SAME_SHADE from the background's is not background.
     shades = close & (distance > SAME_SHADE)
     if shades.any():
-        colour = np.round(image * 255).astype(np.int64) @ np.array([65536, 256, 1])
-        uniform = np.zeros_like(shades)
-        uniform[1:-1, 1:-1] = shades[1:-1, 1:-1]
-        centre = colour[1:-1, 1:-1]
-        for dy in (-1, 0, 1):
-            for dx in (-1, 0, 1):
-                uniform[1:-1, 1:-1] &= colour[1 + dy:colour.shape[0] - 1 + dy, 1 + dx:colour.shape[1] - 1 + dx] == centre
-        close &= ~ndimage.binary_dilation(uniform, np.ones((3, 3), bool))
+        colour = colour_labels(image)
+        centres = shades & (ndimage.maximum_filter(colour, 3) == ndimage.minimum_filter(colour, 3))
+        close &= ~ndimage.binary_dilation(centres, np.ones((3, 3), bool))
     if close[0].sum() + close[-1].sum() + close[1:-1, 0].sum() + close[1:-1, -1].sum() < min_border_share * len(frame):
         return np.zeros(image.shape[:2], bool)
     labels, _ = ndimage.label(close)
