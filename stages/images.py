@@ -74,10 +74,10 @@ def plain_background(image: np.ndarray, tolerance: float, min_border_share: floa
     run off the edges)."""
     from scipy import ndimage
 
-    from stages.segment import is_flat
+    from stages.segment import colour_codes, is_flat
 
     frame = np.concatenate([image[0], image[-1], image[1:-1, 0], image[1:-1, -1]])
-    corners = np.asarray(image)[[0, 0, -1, -1], [0, -1, 0, -1]].astype(np.float64)
+    corners = image[[0, 0, -1, -1], [0, -1, 0, -1]].astype(np.float64)
     if np.linalg.norm(corners - corners[0], axis=-1).max() <= SAME_SHADE and is_flat(image):
         # Flat artwork shows its background in all four corners, even where a shape runs
         # along most of the border (a button's rounded square): that shape is an object.
@@ -94,7 +94,7 @@ def plain_background(image: np.ndarray, tolerance: float, min_border_share: floa
     # colour farther than SAME_SHADE from the background's is not background.
     shades = close & (distance > SAME_SHADE)
     if shades.any():
-        colour = np.round(np.asarray(image) * 255).astype(np.int32) @ np.array([65536, 256, 1], np.int32)  # 8 bits a channel
+        colour = colour_codes(image)
         centres = shades & (ndimage.maximum_filter(colour, 3) == ndimage.minimum_filter(colour, 3))
         close &= ~ndimage.binary_dilation(centres, np.ones((3, 3), bool))
     if close[0].sum() + close[-1].sum() + close[1:-1, 0].sum() + close[1:-1, -1].sum() < min_border_share * len(frame):

@@ -252,10 +252,17 @@ def _merge_small(labels: np.ndarray, image: np.ndarray, small: np.ndarray, min_a
     return roots(parent)[labels]
 
 
-def colour_labels(image: np.ndarray) -> np.ndarray:
-    """One label (int (H, W)) per colour of ``image`` (RGB in [0, 1]) in 8-bit steps."""
+def colour_codes(image: np.ndarray) -> np.ndarray:
+    """The 24-bit code (int (H, W)) of each pixel's colour of ``image`` (RGB in [0, 1]) in
+    8-bit steps: equal codes, equal colours."""
     codes = np.round(np.asarray(image, np.float64) * 255).astype(np.int64)
-    return np.unique((codes[..., 0] * 256 + codes[..., 1]) * 256 + codes[..., 2], return_inverse=True)[1].reshape(codes.shape[:2])
+    return (codes[..., 0] * 256 + codes[..., 1]) * 256 + codes[..., 2]
+
+
+def colour_labels(image: np.ndarray) -> np.ndarray:
+    """One label (int (H, W), 0..n-1) per colour of ``image`` (RGB in [0, 1]) in 8-bit steps."""
+    codes = colour_codes(image)
+    return np.unique(codes, return_inverse=True)[1].reshape(codes.shape)
 
 
 _FLAT: dict[tuple, bool] = {}  # is_flat's answers by the image's digest
