@@ -144,13 +144,13 @@ class LayerMasks(Stage):
         while layer < len(layers):
             inside = False
             front_share = 0
+            can_duplicate = not (backdrop_object and layer == 0)
             for other in layers[layer]:
                 shared = candidate.intersection(other)
                 if shared == 0:
                     continue
                 union = candidate.area + other.area - shared
-                duplicate = not (backdrop_object and layer == 0)
-                if duplicate and shared / union > self.duplicate_iou:
+                if can_duplicate and shared / union > self.duplicate_iou:
                     return None, None
                 if shared / other.area >= self.swallow_fraction and candidate.area > other.area:
                     return None, None
