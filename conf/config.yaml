@@ -115,6 +115,7 @@ visual:
   plain_background: ${layer_masks.plain_background}   # no new path where the image shows its plain background (null = the paper)
   plateau_tolerance: 0.0    # stop a round's steps once the loss of the last plateau_window steps fell less than this share (0 = the paper's fixed schedule)
   plateau_window: 10
+  keep_best: true           # a round's steps end on the scene of lowest loss they passed through, not on the last (false = the paper)
   final_cleanup: plain      # after the last round: plain = the nearly invisible paths mostly on the plain background, and the patches of its colour there | all | none (the paper)
   skip_after_idle: 0.2      # a middle round keeping less than this share of its new paths skips to the last round (0 = the paper's schedule)
   background: ${canvas.background}

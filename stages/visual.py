@@ -58,7 +58,10 @@ drew worse with more paths. A round that starts with no visual path and keeps no
 skips to the last (whatever ``skip_after_idle``): it leaves the scene as it found it, so
 each middle round after it would repeat it exactly (a third of Stage II on an image the
 structure already draws). ``plateau_tolerance`` ends a round's steps once the loss stops
-falling.
+falling. ``keep_best`` (not in the paper) ends every run of steps on the scene of lowest
+loss it passed through, the last included: steps of a point or two on paths a pixel wide
+can leave the last round with a higher loss than it started from, and then a larger budget
+drew worse (an emoji at 0.000037 with 64 paths, 0.000043 with 128).
 """
 from __future__ import annotations
 
@@ -156,7 +159,9 @@ class VisualRefinement(Stage):
                  outline: str = "polygon", fit_tolerance: float = 1.0, split_at_objects: bool = False,
                  contain_in: str = "segment", plain_background: float | None = None, plateau_tolerance: float = 0.0,
                  plateau_window: int = 10, skip_after_idle: float = 0.0, final_cleanup: str = "none",
-                 device: str = "cpu", filter_radius: float | None = None, filter_radius_photo: float | None = None):
+                 keep_best: bool = False, device: str = "cpu", filter_radius: float | None = None,
+                 filter_radius_photo: float | None = None):
+        self.keep_best = bool(keep_best)
         self.filter_radius, self.filter_radius_photo = check_filter(filter_radius, filter_radius_photo, "visual")
         if final_cleanup not in ("none", "plain", "all"):
             raise UserError(f"visual.final_cleanup must be none, plain or all, got {final_cleanup!r}")
@@ -313,9 +318,9 @@ class VisualRefinement(Stage):
         slot = {k: j for j, k in enumerate(movable)}
         fresh = [k for k, p in enumerate(scene.paths) if p.id in new and not p.frozen]
         outside = self.outside_of_segments(scene, movable) if self.contain_weight else {}
-        losses = []
-        for _ in tqdm(range(steps), desc=label, leave=False, disable=None):
-            optimizer.zero_grad()
+
+        def objective():
+            weight = None
             all_fills = fixed_fills.index_put((index,), fills)
             moved = flat.split(sizes)
             cov = frozen.coverage(moved)
@@ -338,6 +343,14 @@ class VisualRefinement(Stage):
             if self.xing_weight and fresh:
                 loss = loss + self.xing_weight * torch.stack(
                     [crossing_penalty(moved[slot[k]], scene.paths[k].contours) for k in fresh]).mean()
+            return loss, weight
+
+        losses, weight, best = [], None, None
+        for _ in tqdm(range(steps), desc=label, leave=False, disable=None):
+            optimizer.zero_grad()
+            loss, weight = objective()
+            if self.keep_best and (best is None or loss.item() < best[0]):
+                best = (loss.item(), flat.detach().clone(), fills.detach().clone())
             loss.backward()
             optimizer.step()
             with torch.no_grad():
@@ -345,6 +358,12 @@ class VisualRefinement(Stage):
             losses.append(loss.item())
             if self.plateaued(losses):
                 break
+        if best is not None:
+            # Adam's steps of a point or two on paths a pixel wide can end a round on a worse
+            # scene than one it passed through: keep the best of them, the last step included.
+            with torch.no_grad():
+                if objective()[0].item() > best[0]:
+                    flat, fills = best[1], best[2]
         if self.udf_distance is not None:
             self._kept_weight = weight
         with torch.no_grad():

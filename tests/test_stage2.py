@@ -423,3 +423,22 @@ def test_flat_artwork_takes_the_flat_step():
     flat_step = result(lr_points=8.0, lr_points_flat=4.0)
     assert np.array_equal(flat_step, result(lr_points=0.5, lr_points_flat=4.0))
     assert not np.array_equal(flat_step, result(lr_points=8.0, lr_points_flat=8.0))
+
+
+@pytest.mark.parametrize("keep_best", [False, True])
+def test_a_round_keeps_the_best_scene_its_steps_passed_through(keep_best):
+    # A path already on its square, moved by steps of 25 px: every step makes it worse.
+    target = torch.ones(64, 64, 3)
+    target[16:48, 16:48] = 0.2
+    scene = simple_scene()
+    scene.paths[0].fill = torch.tensor([1.0, 1.0, 1.0, 1.0])
+    scene.append(square(16, 16, 32), (0.2, 0.2, 0.2, 1.0), layer=1)
+    stage = refinement(lr_points=200.0, keep_best=keep_best)
+    start = scene.paths[1].points.clone()
+    losses = stage.optimise(scene, target, 5, "test")
+    final = float(((stage._render(scene) - target) ** 2).mean())
+    if keep_best:
+        assert final <= min(losses) + 1e-9
+        assert torch.equal(scene.paths[1].points, start)
+    else:
+        assert final > 10 * losses[0]  # without it the steps end far from the square
