@@ -325,3 +325,25 @@ def test_nested_shapes_give_nested_masks_and_layers():
     face, eye = layer_of(disc(50, 50, 36)), layer_of(disc(40, 36, 5))
     assert 0 < face < eye                          # the whole face behind, its eye in front of it
     assert not (masks[1:] & plain_background(image, 0.1)).any()   # nothing redraws the background
+
+
+def test_the_default_segmenter_gives_a_two_pixel_seam_to_its_neighbours_at_the_default_canvas():
+    """At the default canvas a strip two pixels wide of in-between colour between two shapes
+    (the anti-aliased seam of an oblique edge) is no mask, while a line four pixels wide, a
+    stroke of the drawing, is one: a larger radius took such lines from the structure."""
+    from hydra.utils import instantiate
+
+    from layervec.api import compose
+
+    cfg = compose()
+    image = np.ones((cfg.canvas.size, cfg.canvas.size, 3), np.float32)
+    image[40:200, 40:120] = (0.9, 0.1, 0.1)
+    image[40:200, 120:122] = (0.6, 0.35, 0.5)   # the seam between the red and the blue
+    image[40:200, 122:200] = (0.2, 0.3, 0.9)
+    image[220:224, 40:200] = (0.1, 0.1, 0.1)   # a dark line
+    segmenter = instantiate(cfg.segmenter)
+    masks = load_masks(segmenter.run(image={"image": image}))
+    assert not any(m[40:200, 120:122].all() and m.sum() <= 2 * 160 for m in masks)
+    assert any(m[220:224, 40:200].all() and m.sum() == 4 * 160 for m in masks)
+    red = next(m for m in masks if m[100, 60] and not m.all())
+    assert red[100, 120] and not red[100, 121]    # the seam's pixels went to its sides
