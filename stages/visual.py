@@ -58,10 +58,12 @@ drew worse with more paths. A round that starts with no visual path and keeps no
 skips to the last (whatever ``skip_after_idle``): it leaves the scene as it found it, so
 each middle round after it would repeat it exactly (a third of Stage II on an image the
 structure already draws). ``plateau_tolerance`` ends a round's steps once the loss stops
-falling. ``keep_best`` (not in the paper) ends every run of steps on the scene of lowest
-loss it passed through, the last included: steps of a point or two on paths a pixel wide
-can leave the last round with a higher loss than it started from, and then a larger budget
-drew worse (an emoji at 0.000037 with 64 paths, 0.000043 with 128).
+falling. ``keep_best`` (not in the paper) ends the last round's steps, which give the
+SVG, on the scene of lowest loss they passed through, the last included: steps of a point
+or two on paths a pixel wide could leave it with a higher loss than it started from, and
+then a larger budget drew worse (an emoji at 0.000037 with 64 paths, 0.000043 with 128).
+A middle round's end is only the next round's start; kept there too, the best scenes
+steered the later rounds of a photo worse (coffee 6 % above at 128 paths).
 """
 from __future__ import annotations
 
@@ -283,12 +285,13 @@ class VisualRefinement(Stage):
         return circle_points(float(cols[nearest]) + 0.5, float(rows[nearest]) + 0.5, max(0.5, self.init_radius * self._scale))
 
     def optimise(self, scene: Scene, target: torch.Tensor, steps: int, label: str,
-                 new: frozenset = frozenset()) -> list[float]:
+                 new: frozenset = frozenset(), keep_best: bool = False) -> list[float]:
         """Adam on the visual paths' points and fills against ``target``; return the losses.
 
         ``new``: ids of the paths added this round, which LIVE's losses look at: with
         ``udf_distance`` the squared error counts only near their boundary (and near those of
         earlier rounds, whose weights are kept), with ``xing_weight`` their self-crossing.
+        ``keep_best``: end on the points and fills of lowest loss the steps passed through.
         """
         import torch
 
@@ -349,7 +352,7 @@ class VisualRefinement(Stage):
         for _ in tqdm(range(steps), desc=label, leave=False, disable=None):
             optimizer.zero_grad()
             loss, weight = objective()
-            if self.keep_best and (best is None or loss.item() < best[0]):
+            if keep_best and (best is None or loss.item() < best[0]):
                 best = (loss.item(), flat.detach().clone(), fills.detach().clone())
             loss.backward()
             optimizer.step()
@@ -583,7 +586,9 @@ class VisualRefinement(Stage):
             had_visual = any(not p.frozen for p in scene.paths)
             added = self.add_paths(scene, wanted, picture, quantised, share) if wanted > 0 else 0
             new = frozenset(p.id for p in scene.paths if p.id not in before)
-            losses = self.optimise(scene, target, self.iterations, f"visual round {round_index}", new)
+            # Only the last round's steps give the SVG; a middle round's end is the next one's start.
+            losses = self.optimise(scene, target, self.iterations, f"visual round {round_index}", new,
+                                   keep_best=self.keep_best and last)
             steps = len(losses)
             removed = merged = 0
             if not last and self.cleanup:

@@ -433,9 +433,9 @@ def test_a_round_keeps_the_best_scene_its_steps_passed_through(keep_best):
     scene = simple_scene()
     scene.paths[0].fill = torch.tensor([1.0, 1.0, 1.0, 1.0])
     scene.append(square(16, 16, 32), (0.2, 0.2, 0.2, 1.0), layer=1)
-    stage = refinement(lr_points=200.0, keep_best=keep_best)
+    stage = refinement(lr_points=200.0)
     start = scene.paths[1].points.clone()
-    losses = stage.optimise(scene, target, 5, "test")
+    losses = stage.optimise(scene, target, 5, "test", keep_best=keep_best)
     final = float(((stage._render(scene) - target) ** 2).mean())
     if keep_best:
         assert final <= min(losses) + 1e-9
