@@ -117,6 +117,7 @@ visual:
   plateau_window: 10
   keep_best: true           # a round's steps end on the scene of lowest loss they passed through, not on the last (false = the paper)
   final_cleanup: plain      # after the last round: plain = the nearly invisible paths mostly on the plain background, and the patches of its colour there | all | none (the paper)
+  patch_threshold: 21.0     # ... but a patch whose removal changes the render by more than this (as remove_threshold) stays: it hides a defect that would show (null = every patch goes)
   skip_after_idle: 0.2      # a middle round keeping less than this share of its new paths skips to the last round (0 = the paper's schedule)
   background: ${canvas.background}
   device: ${device}

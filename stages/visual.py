@@ -42,8 +42,11 @@ texture to cross.
 removal rule too (no merging, no more steps): ``plain``, those lying mostly (half their
 pixels) on the input's plain background, slivers of its colour that mend anti-aliased
 edges and would be background drawn again in front of the objects, and there every path
-of the background's colour goes, visible or not: a patch over another path's overshoot,
-which a designer would only have to delete (the overshoot, a few pixels, shows); ``all``,
+of the background's colour goes whose removal changes the render by at most
+``patch_threshold`` (as ``remove_threshold``; null: visible or not): a patch over another
+path's overshoot of a pixel or two, which a designer would only have to delete. A patch
+over more stays: a frozen structure path that cuts across a notch of the background
+(a beetle's, between its wing and head) would show a wedge of its colour there; ``all``,
 every path, so an image that is done before the budget keeps no nearly invisible slivers
 (flat artwork keeps about a quarter of its paths, at some fidelity); ``none``, the paper.
 
@@ -161,13 +164,14 @@ class VisualRefinement(Stage):
                  outline: str = "polygon", fit_tolerance: float = 1.0, split_at_objects: bool = False,
                  contain_in: str = "segment", plain_background: float | None = None, plateau_tolerance: float = 0.0,
                  plateau_window: int = 10, skip_after_idle: float = 0.0, final_cleanup: str = "none",
-                 keep_best: bool = False, device: str = "cpu", filter_radius: float | None = None,
+                 patch_threshold: float | None = None, keep_best: bool = False, device: str = "cpu", filter_radius: float | None = None,
                  filter_radius_photo: float | None = None):
         self.keep_best = bool(keep_best)
         self.filter_radius, self.filter_radius_photo = check_filter(filter_radius, filter_radius_photo, "visual")
         if final_cleanup not in ("none", "plain", "all"):
             raise UserError(f"visual.final_cleanup must be none, plain or all, got {final_cleanup!r}")
         self.final_cleanup = final_cleanup
+        self.patch_threshold = None if patch_threshold is None else float(patch_threshold)
         if not 0 <= skip_after_idle <= 1:
             raise UserError(f"visual.skip_after_idle must be in [0, 1], got {skip_after_idle!r}")
         self.skip_after_idle = float(skip_after_idle)
@@ -441,14 +445,14 @@ class VisualRefinement(Stage):
         scene.paths = [p for k, p in enumerate(scene.paths) if k not in indices]
         return len(indices)
 
-    def remove_invisible(self, scene: Scene, among: set[int] | None = None) -> int:
+    def remove_invisible(self, scene: Scene, among: set[int] | None = None, threshold: float | None = None) -> int:
         """Drop visual paths (of the indices ``among``, None = all) whose absence changes the
-        render by <= the threshold."""
+        render by <= ``threshold`` (at 512 x 512; None = ``remove_threshold``)."""
         import torch
 
         from vector.raster import removal_change, scene_coverage
 
-        threshold = self.remove_threshold * self._area
+        threshold = (self.remove_threshold if threshold is None else threshold) * self._area
         if not scene.paths:
             return 0
         with torch.no_grad():
@@ -600,7 +604,9 @@ class VisualRefinement(Stage):
             elif last and self.final_cleanup == "plain" and self._plain is not None:
                 # No fidelity steps follow: a patch dropped here leaves a few pixels of
                 # overshoot, which further steps would only cover with a new patch.
-                removed = self.drop(scene, self.background_patches(scene))
+                patches = self.background_patches(scene)
+                removed = (self.drop(scene, patches) if self.patch_threshold is None
+                           else self.remove_invisible(scene, patches, self.patch_threshold))
                 removed += self.remove_invisible(scene, self.mostly_on_plain_background(scene))
             kept = len(scene) - len(before)
             # A round that began and ended with no visual path left the scene as it found it

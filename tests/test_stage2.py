@@ -213,18 +213,22 @@ def test_patches_of_the_background_colour_on_it_are_background_patches():
     assert stage.background_patches(scene) == set()
 
 
-@pytest.mark.parametrize("final", ["plain", "none"])
-def test_the_plain_clean_up_drops_a_visible_patch_of_the_background(final):
+@pytest.mark.parametrize("final, threshold, kept", [("plain", None, 0), ("plain", 21.0, 1), ("none", None, 2)])
+def test_the_plain_clean_up_drops_the_patches_of_the_background(final, threshold, kept):
     picture = np.ones((64, 64, 3), np.float32)
     picture[20:40, 20:40] = (0.8, 0.1, 0.1)
     scene = Scene(64, 64)
     scene.append(square(-1, -1, 66), (1.0, 1.0, 1.0, 1.0), layer=0, frozen=True)
     scene.append(square(20, 20, 22), (0.8, 0.1, 0.1, 1.0), layer=1, frozen=True)   # 2 px past the object
     scene.append(square(40, 22, 3), (1.0, 1.0, 1.0, 1.0), layer=2, role="visual")  # hides part of that overshoot
-    stage = VisualRefinement(num_paths=3, rounds=1, iterations=0, cleanup_iterations=0, plain_background=0.1,
-                             final_cleanup=final)
+    scene.append(square(50, 50, 3), (1.0, 1.0, 1.0, 1.0), layer=2, role="visual")  # hides nothing
+    stage = VisualRefinement(num_paths=4, rounds=1, iterations=0, cleanup_iterations=0, plain_background=0.1,
+                             final_cleanup=final, patch_threshold=threshold)
     out = Scene.from_arrays(stage.run(scene=scene.to_arrays(), image={"image": picture}))
-    assert [p.role for p in out.paths].count("visual") == (0 if final == "plain" else 1)
+    # With a threshold, the patch over nine pixels of red stays: without it they would show.
+    assert [p.role for p in out.paths].count("visual") == kept
+    if kept == 1:
+        assert out.paths[-1].points.min() < 45
 
 
 def test_merging_joins_overlapping_paths_of_one_colour():
