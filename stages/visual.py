@@ -164,8 +164,8 @@ class VisualRefinement(Stage):
                  outline: str = "polygon", fit_tolerance: float = 1.0, split_at_objects: bool = False,
                  contain_in: str = "segment", plain_background: float | None = None, plateau_tolerance: float = 0.0,
                  plateau_window: int = 10, skip_after_idle: float = 0.0, final_cleanup: str = "none",
-                 patch_threshold: float | None = None, keep_best: bool = False, device: str = "cpu", filter_radius: float | None = None,
-                 filter_radius_photo: float | None = None):
+                 patch_threshold: float | None = None, keep_best: bool = False, device: str = "cpu",
+                 filter_radius: float | None = None, filter_radius_photo: float | None = None):
         self.keep_best = bool(keep_best)
         self.filter_radius, self.filter_radius_photo = check_filter(filter_radius, filter_radius_photo, "visual")
         if final_cleanup not in ("none", "plain", "all"):
