@@ -104,7 +104,7 @@ def inscribed_radius(mask: np.ndarray) -> float:
 
 
 class LayerMasks(Stage):
-    VERSION = 7  # 7: on a plain background, no mask duplicates the background
+    VERSION = 8  # 8: a mask the plain background cuts apart is no shape
     LIBRARIES = ("numpy", "scipy")
 
     def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5,
@@ -327,6 +327,12 @@ class LayerMasks(Stage):
                 stack[index] = mask
             candidate = BoxedMask.of(mask)
             if candidate.area == 0 or (on_background and candidate.area < least):
+                continue
+            if on_background and len(_pieces(candidate.crop)) > 1:
+                # Cut apart by the plain background: the shapes a coarse region held together
+                # through it (the background's own region with the holes it enclosed filled:
+                # a sun's disc and the rays that do not reach the border). As one mask they
+                # would be one path for a click, the same shapes the level's own masks are.
                 continue
             if rim and on_background >= candidate.area and inscribed_radius(candidate.crop) < rim:
                 continue

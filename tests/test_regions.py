@@ -347,3 +347,19 @@ def test_the_default_segmenter_gives_a_two_pixel_seam_to_its_neighbours_at_the_d
     assert any(m[220:224, 40:200].all() and m.sum() == 4 * 160 for m in masks)
     red = next(m for m in masks if m[100, 60] and not m.all())
     assert red[100, 120] and not red[100, 121]    # the seam's pixels went to its sides
+
+
+def test_a_mask_the_plain_background_cuts_apart_is_no_shape():
+    """A sun on white: a disc and a ray apart from it. The white region, its enclosed holes
+    filled as every flat mask's are, less the plain background is the disc and the ray
+    together; as one mask a click on the disc would take the ray too."""
+    image = np.ones((SIZE, SIZE, 3), np.float32)
+    sun, ray = disc(64, 64, 30), (yy >= 100) & (yy < 120) & (xx >= 60) & (xx < 68)
+    image[sun | ray] = (1.0, 0.7, 0.2)
+    white = ~(sun | ray)   # filled: the full canvas
+    levels = np.array([1, 0, 0], np.int64)
+    segmented = {"masks": pack(np.stack([np.ones_like(white), sun, ray])), "mask_level": levels, "canvas": [SIZE, SIZE]}
+    kept = load_masks(LayerMasks(plain_background=0.1).run(masks=segmented, image={"image": image}))
+    assert len(kept) == 3
+    assert np.array_equal(kept[1], sun) and np.array_equal(kept[2], ray)
+    assert not any(m[64, 64] and m[110, 64] for m in kept[1:])
