@@ -230,8 +230,10 @@ def test_a_thin_rim_the_background_cut_leaves_is_left_out():
     assert 0 < (whisker & white).sum() < (whisker & ~white).sum()
     assert len(kept(whisker, rim)) == 2
     # ... and so does a wide one the cut took most of (a level that filled the face's surroundings).
-    spilled = disc(50, 50, 56)
+    spilled = disc(36, 50, 56)
     assert (spilled & white).sum() > (spilled & ~white).sum() and len(kept(spilled, rim)) == 2
+    # Reaching the wing too, the cut leaves the face and a strip of the wing: no one shape.
+    assert len(kept(disc(50, 50, 56), rim)) == 1
 
 
 def test_a_shapes_rim_from_a_finer_level_joins_the_shape():
