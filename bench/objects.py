@@ -5,6 +5,7 @@
     python bench/objects.py --paths 64 128 256 --methods layered   # does a larger budget help?
     python bench/objects.py --methods layered --data DIR          # a held-out set: DIR/*.png with .svg sources
     python bench/objects.py --methods layered live --seeds 0 1 2  # means over seeds (run folders <method>_<N>_s<seed>)
+    python bench/objects.py --references coarse nested        # VeC against the input's segmentations too
 
 For each image and method it runs the method with ``evaluation/segmenter=svg`` (the image's
 own SVG objects) and prints one row per run and the means per method: MSE, VeC against the
@@ -18,6 +19,11 @@ what a drawing whose paths are exactly the objects scores. A shape behind the ob
 front of it (a face behind its eyes) interacts with them and lies in none, so this is far
 below 1 and a result made of many small paths can score above it. VeC's misses are
 counted by kind (``stages.evaluate.vec_misses``) for every method and for the sources.
+
+``--references`` scores every run's VeC against other reference masks as well (the
+``evaluation/segmenter`` options: ``coarse``, the default Felzenszwalb partition of the
+input, ``nested``, ``sam``): only the evaluation is computed again, in run folders
+``<run>_<reference>``. The ratio to LIVE's VeC is printed for each.
 """
 from __future__ import annotations
 
@@ -84,6 +90,8 @@ def main() -> None:
     parser.add_argument("--size", type=int, default=256)
     parser.add_argument("--seeds", nargs="*", type=int, default=[0],
                         help="seeds to run every method with; the means are taken over images and seeds")
+    parser.add_argument("--references", nargs="*", default=["coarse"],
+                        help="other VeC reference masks (evaluation/segmenter=...) to score every run against")
     args = parser.parse_args()
     from layervec.api import compose
     from layervec.app import execute
@@ -103,6 +111,7 @@ def main() -> None:
         print(f"error: no PNG image with an SVG source beside it in {folder}", file=sys.stderr)
         sys.exit(2)
     results: dict[tuple, dict] = {}
+    vec_against: dict[tuple, float] = {}  # (reference, method, paths, seed, name) -> VeC
     seeded = args.seeds != [0]
     for method in args.methods:
         for paths in args.paths:
@@ -115,6 +124,10 @@ def main() -> None:
                     cfg = compose(overrides)
                     run = f"{method}_{paths}_s{seed}" if seeded else f"{method}_{paths}"
                     results[(method, paths, seed, name)] = execute(cfg, Path(args.out) / run / name)
+                    for reference in args.references:
+                        other = compose([*overrides, f"evaluation/segmenter={reference}"])
+                        vec_against[(reference, method, paths, seed, name)] = execute(
+                            other, Path(args.out) / f"{run}_{reference}" / name)["vec"]
     print("| method | N | seed | image | " + " | ".join(FIGURES) + " | seconds |")
     print("|" + "---|" * (len(FIGURES) + 5))
     for (method, paths, seed, name), metrics in results.items():
@@ -140,6 +153,15 @@ def main() -> None:
             for paths in args.paths:
                 per_seed = [mean([m["vec"] for m in runs(method, paths, [seed])]) for seed in args.seeds]
                 print(f"  {method} {paths}: " + " / ".join(show(v) for v in per_seed))
+    if args.references:
+        print("\nVeC against other reference masks (the same runs; means over images and seeds):")
+        print("| method | N | " + " | ".join(args.references) + " |")
+        print("|" + "---|" * (len(args.references) + 2))
+        for method in args.methods:
+            for paths in args.paths:
+                print(f"| {method} | {paths} | " + " | ".join(
+                    show(mean([v for (r, me, p, _, _), v in vec_against.items() if (r, me, p) == (reference, method, paths)]))
+                    for reference in args.references) + " |")
     from stages.load import decode, fit_canvas
 
     evaluation, truth, truth_misses = cfg.evaluation.metrics, [], []
@@ -170,6 +192,12 @@ def main() -> None:
             live = means[("live", 128)]
             print(f"  VeC >= 1.3 x LIVE's ({show(live['vec'])}): {show(ours['vec'])} ({ours['vec'] / live['vec']:.3f} x); "
                   f"lod_mse_25 <= LIVE's ({show(live['lod_mse_25'])}): {show(ours['lod_mse_25'])}")
+            for reference in args.references:
+                ratio = [mean([v for (r, me, p, _, _), v in vec_against.items() if (r, me, p) == (reference, method, 128)])
+                         for method in ("layered", "live")]
+                if None not in ratio:
+                    print(f"  ... against the {reference} reference masks: {show(ratio[0])} against LIVE's "
+                          f"{show(ratio[1])} ({ratio[0] / ratio[1]:.3f} x)")
         if ("vtracer", 128) in means:
             print(f"  lod_mse_25 <= 0.5 x VTracer's ({show(means[('vtracer', 128)]['lod_mse_25'])}): {show(ours['lod_mse_25'])}")
         if ("vtracer_compact", 128) in means:
