@@ -153,15 +153,18 @@ def main() -> None:
             for paths in args.paths:
                 per_seed = [mean([m["vec"] for m in runs(method, paths, [seed])]) for seed in args.seeds]
                 print(f"  {method} {paths}: " + " / ".join(show(v) for v in per_seed))
+    def against(reference: str, method: str, paths: int) -> float | None:
+        """Mean VeC of a method's runs scored against other reference masks."""
+        return mean([v for (r, me, p, _, _), v in vec_against.items() if (r, me, p) == (reference, method, paths)])
+
     if args.references:
         print("\nVeC against other reference masks (the same runs; means over images and seeds):")
         print("| method | N | " + " | ".join(args.references) + " |")
         print("|" + "---|" * (len(args.references) + 2))
         for method in args.methods:
             for paths in args.paths:
-                print(f"| {method} | {paths} | " + " | ".join(
-                    show(mean([v for (r, me, p, _, _), v in vec_against.items() if (r, me, p) == (reference, method, paths)]))
-                    for reference in args.references) + " |")
+                print(f"| {method} | {paths} | " + " | ".join(show(against(reference, method, paths))
+                                                             for reference in args.references) + " |")
     from stages.load import decode, fit_canvas
 
     evaluation, truth, truth_misses = cfg.evaluation.metrics, [], []
@@ -193,8 +196,7 @@ def main() -> None:
             print(f"  VeC >= 1.3 x LIVE's ({show(live['vec'])}): {show(ours['vec'])} ({ours['vec'] / live['vec']:.3f} x); "
                   f"lod_mse_25 <= LIVE's ({show(live['lod_mse_25'])}): {show(ours['lod_mse_25'])}")
             for reference in args.references:
-                ratio = [mean([v for (r, me, p, _, _), v in vec_against.items() if (r, me, p) == (reference, method, 128)])
-                         for method in ("layered", "live")]
+                ratio = [against(reference, method, 128) for method in ("layered", "live")]
                 if None not in ratio:
                     print(f"  ... against the {reference} reference masks: {show(ratio[0])} against LIVE's "
                           f"{show(ratio[1])} ({ratio[0] / ratio[1]:.3f} x)")
