@@ -356,13 +356,13 @@ class VisualRefinement(Stage):
         for _ in tqdm(range(steps), desc=label, leave=False, disable=None):
             optimizer.zero_grad()
             loss, weight = objective()
-            if keep_best and (best is None or loss.item() < best[0]):
-                best = (loss.item(), flat.detach().clone(), fills.detach().clone())
+            losses.append(loss.item())
+            if keep_best and (best is None or losses[-1] < best[0]):
+                best = (losses[-1], flat.detach().clone(), fills.detach().clone())
             loss.backward()
             optimizer.step()
             with torch.no_grad():
                 fills.clamp_(0.0, 1.0)
-            losses.append(loss.item())
             if self.plateaued(losses):
                 break
         if best is not None:
