@@ -16,10 +16,13 @@ With ``schedule`` (a list of block sizes, the last repeated) the rounds add thos
 instead, until ``num_paths`` (LIVE's schedule); ``cleanup: false`` skips the clean-up;
 ``init_shape: circle`` starts each new path as a circle (LIVE) instead of the region's
 traced outline: of radius ``init_radius`` (px at 512; LIVE's release starts every path at
-a fixed small radius) or, when it is null, of the region's area. LIVE's two losses are
-options: ``udf_distance`` (px at 512) weights the squared error by LIVE's UDF, 1 on the
-boundary of the paths added in the round, falling to 0 at that distance, with the weights
-of earlier rounds kept; ``xing_weight`` adds LIVE's self-crossing (Xing) loss of those paths.
+a fixed small radius) or, when it is null, of the region's area. ``random_positions``
+(LIVE's release): the paths for which no error region is left start as circles of
+``init_radius`` (10 px at 512 when null) at uniformly random points (seeded by ``seed``),
+so that a round always adds what it asks for. LIVE's two losses are options:
+``udf_distance`` (px at 512) weights the squared error by LIVE's UDF, 1 on the boundary of
+the paths added in the round, falling to 0 at that distance, with the weights of earlier
+rounds kept; ``xing_weight`` adds LIVE's self-crossing (Xing) loss of those paths.
 ``contain_weight`` (not in the paper) adds the mean share of each visual path lying outside
 its segment, the smallest of the input's segments (the ``masks`` input, level 0) that share
 the most pixels with the path when it is first optimised: paths then stay inside the
@@ -164,9 +167,11 @@ class VisualRefinement(Stage):
                  outline: str = "polygon", fit_tolerance: float = 1.0, split_at_objects: bool = False,
                  contain_in: str = "segment", plain_background: float | None = None, plateau_tolerance: float = 0.0,
                  plateau_window: int = 10, skip_after_idle: float = 0.0, final_cleanup: str = "none",
-                 patch_threshold: float | None = None, keep_best: bool = False, device: str = "cpu",
-                 filter_radius: float | None = None, filter_radius_photo: float | None = None):
+                 patch_threshold: float | None = None, keep_best: bool = False, random_positions: bool = False,
+                 seed: int = 0, device: str = "cpu", filter_radius: float | None = None, filter_radius_photo: float | None = None):
         self.keep_best = bool(keep_best)
+        self.random_positions, self.seed = bool(random_positions), int(seed)
+        self._rng = None  # random_positions' generator, seeded anew by run()
         self.filter_radius, self.filter_radius_photo = check_filter(filter_radius, filter_radius_photo, "visual")
         if final_cleanup not in ("none", "plain", "all"):
             raise UserError(f"visual.final_cleanup must be none, plain or all, got {final_cleanup!r}")
@@ -252,6 +257,9 @@ class VisualRefinement(Stage):
         # found no region left to place a path in long before the budget was spent.
         regions = error_regions(error, self.bins, count, self.min_region_area * self._scale, owner)
         regions = regions[:max(1, int(share * len(regions)))]
+        # LIVE's release never stops short of its budget: with no error region left, a path
+        # starts at a uniformly random point, in the input's colour there.
+        randoms = self.random_points(scene, count - len(regions)) if self.random_positions else []
         structure_areas = structure_masks.reshape(len(structure_masks), scene.width * scene.height).sum(1)
         for region in regions:
             points = self.new_path(region)
@@ -266,7 +274,19 @@ class VisualRefinement(Stage):
             else:
                 scene.insert(host, points, fill, layer=scene.paths[host].layer, role="visual")
                 structure = [k + (k >= host) for k in structure]
-        return len(regions)
+        from vector.geometry import circle_points
+
+        radius = max(0.5, (self.init_radius or 10.0) * self._scale)
+        for x, y in randoms:
+            colour = image[min(int(y), scene.height - 1), min(int(x), scene.width - 1)]
+            scene.append(circle_points(x, y, radius), (*colour, 1.0), layer=self._visual_layer, role="visual")
+        return len(regions) + len(randoms)
+
+    def random_points(self, scene: Scene, count: int) -> list[tuple[float, float]]:
+        """``count`` (x, y) points uniform over the canvas, pixels, from the stage's seeded
+        generator (none for ``count`` <= 0)."""
+        return [(float(self._rng.uniform(0, scene.width)), float(self._rng.uniform(0, scene.height)))
+                for _ in range(max(0, count))]
 
     def trace(self, region: np.ndarray):
         """The outline of a region, as the structure paths are traced (``init_paths``)."""
@@ -552,6 +572,7 @@ class VisualRefinement(Stage):
 
         device = torch.device(self.device)
         picture = image["image"]
+        self._rng = np.random.default_rng(self.seed)
         self._plain = None
         if self.plain_background is not None:
             from stages.images import plain_background

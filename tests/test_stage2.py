@@ -29,6 +29,7 @@ def refinement(**overrides):
     stage._visual_layer = 1
     stage._kept_weight = np.zeros((64, 64), np.float32)
     stage._segment_of = {}
+    stage._rng = np.random.default_rng(stage.seed)
     return stage
 
 
@@ -75,6 +76,33 @@ def test_live_circles_start_inside_a_non_convex_region():
     assert np.allclose(np.linalg.norm(equal_area[::3] - equal_area.mean(0), axis=1), np.sqrt(region.sum() / np.pi), atol=1e-3)
     with pytest.raises(Exception, match="init_radius"):
         VisualRefinement(num_paths=4, init_shape="circle", init_radius=0)
+
+
+def test_live_fills_its_block_at_random_points_once_no_error_region_is_left():
+    from vector.raster import render_scene
+
+    scene = simple_scene()
+    picture = render_scene(scene).detach().numpy().copy()
+    picture[20:30, 20:30] = (0.1, 0.2, 0.3)  # the one error region
+    picture[:, 40:] += 0.1  # an error under LIVE's threshold: no region
+
+    def added(**settings):
+        stage, copy = refinement(init_shape="circle", init_radius=8.0, error_threshold=0.1, **settings), scene.clone()
+        count = stage.add_paths(copy, 6, picture, picture)
+        return count, copy.paths[1:]
+
+    count, paths = added()
+    assert count == 1 and len(paths) == 1  # the paper's rule: one region, one path
+    count, paths = added(random_positions=True, seed=3)
+    assert count == 6 and len(paths) == 6
+    centres = [p.points.detach().numpy().mean(0) for p in paths[1:]]
+    assert all(0 <= x < 64 and 0 <= y < 64 for x, y in centres)
+    for path, (x, y) in zip(paths[1:], centres):  # each takes the input's colour at its start
+        assert np.allclose(path.fill.detach().numpy(), (*picture[int(y), int(x)], 1.0), atol=1e-6)
+    again = added(random_positions=True, seed=3)[1]
+    other = added(random_positions=True, seed=4)[1]
+    assert all(torch.equal(p.points, q.points) for p, q in zip(paths, again))
+    assert not torch.equal(paths[1].points, other[1].points)
 
 
 def test_udf_weight_is_one_on_the_boundary_and_zero_beyond_the_distance():
@@ -446,3 +474,12 @@ def test_a_round_keeps_the_best_scene_its_steps_passed_through(keep_best):
         assert torch.equal(scene.paths[1].points, start)
     else:
         assert final > 10 * losses[0]  # without it the steps end far from the square
+
+
+def test_live_has_its_n_paths_on_an_image_that_needs_fewer(tmp_path):
+    picture = np.full((32, 32, 3), 255, np.uint8)
+    picture[8:20, 10:24] = (200, 30, 40)  # one flat shape: a region or two, then none left
+    Image.fromarray(picture).save(tmp_path / "flat.png")
+    metrics = run_pipeline(tmp_path / "run", tmp_path / "cache", f"input={tmp_path / 'flat.png'}", *FAST,
+                           "method=live", "num_paths=24", "baselines.iterations=12")
+    assert metrics["num_paths"] == 24 and "paths_note" not in metrics
