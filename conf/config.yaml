@@ -117,6 +117,8 @@ visual:
   plateau_tolerance: 0.0    # stop a round's steps once the loss of the last plateau_window steps fell less than this share (0 = the paper's fixed schedule)
   plateau_window: 10
   keep_best: true           # the last round's steps end on the scene of lowest loss they passed through, not on their last (false = the paper)
+  random_positions: false   # true: the paths for which no error region is left start at random points, so a round always adds them (LIVE's release)
+  seed: ${seed}             # ... drawn from this seed
   final_cleanup: plain      # after the last round: plain = the nearly invisible paths mostly on the plain background, and the patches of its colour there | all | none (the paper)
   patch_threshold: 21.0     # ... but a patch whose removal changes the render by more than this (as remove_threshold) stays: it hides a defect that would show (null = every patch goes)
   skip_after_idle: 0.2      # a middle round keeping less than this share of its new paths skips to the last round (0 = the paper's schedule)
