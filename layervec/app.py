@@ -95,7 +95,7 @@ def check_device(device) -> None:
 
 def check_settings(cfg) -> None:
     """Reject top-level settings that make no sense, with a one-line reason."""
-    from pipeline import UserError
+    from pipeline import UserError, check_seed
 
     check_device(cfg.device)
     size = cfg.canvas.get("size")
@@ -105,8 +105,7 @@ def check_settings(cfg) -> None:
     num_paths = cfg.get("num_paths")
     if not isinstance(num_paths, int) or isinstance(num_paths, bool) or not 1 <= num_paths <= MAX_PATHS:
         raise UserError(f"num_paths must be an integer from 1 to {MAX_PATHS}, got {num_paths!r}")
-    if not isinstance(cfg.seed, int) or isinstance(cfg.seed, bool):
-        raise UserError(f"seed must be an integer, got {cfg.seed!r}")
+    check_seed(cfg.seed)
 
 
 def cache_root(cfg) -> Path:

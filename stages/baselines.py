@@ -19,7 +19,7 @@ import io
 
 import numpy as np
 
-from pipeline import Stage, UserError
+from pipeline import Stage, UserError, check_seed
 
 
 class RandomPaths(Stage):
@@ -30,7 +30,7 @@ class RandomPaths(Stage):
         if multiplier < 0 or segments < 1 or not 0 < radius[0] <= radius[1]:
             raise UserError("random paths need multiplier >= 0, segments >= 1 and 0 < radius[0] <= radius[1]")
         self.count = int(round(multiplier * num_paths))
-        self.segments, self.radius, self.seed = int(segments), (float(radius[0]), float(radius[1])), int(seed)
+        self.segments, self.radius, self.seed = int(segments), (float(radius[0]), float(radius[1])), check_seed(seed, "baselines.random_paths.seed")
 
     def run(self, image: dict) -> dict:
         from vector.geometry import circle_points

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import Stage, UserError
+from pipeline import Stage, UserError, check_seed
 from stages.segment import load_masks
 
 
@@ -246,7 +246,7 @@ class Evaluate(Stage):
             raise UserError("evaluation.metrics.vec_masks must be >= 1 and vec_inside in (0, 1]")
         self.vec_masks, self.vec_inside, self.vec_min_share = int(vec_masks), float(vec_inside), float(vec_min_share)
         self.vec_touch = float(vec_touch)
-        self.seed, self.caption, self.clip_model = int(seed), caption, clip_model
+        self.seed, self.caption, self.clip_model = check_seed(seed, "evaluation.metrics.seed"), caption, clip_model
 
     def run(self, export: dict, image: dict, segmentation: dict) -> dict:
         from stages.export import image_metrics

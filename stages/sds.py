@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from pipeline import UserError
+from pipeline import UserError, check_seed
 from stages.simplify import Simplifier
 
 log = logging.getLogger(__name__)
@@ -182,7 +182,7 @@ class SdsSimplifier(Simplifier):
         self.guidance = 0.0 if mute in ("zero_guidance", "both") else float(guidance_scale)
         self.steps, self.save_steps, self.lr = int(steps), save_steps, float(lr)
         self.t_min, self.t_max, self.loss_scale, self.latent_scale = int(t_min), int(t_max), float(loss_scale), float(latent_scale)
-        self.resolution, self.seed, self.device = int(resolution), int(seed), device
+        self.resolution, self.seed, self.device = int(resolution), check_seed(seed, "simplifier.seed"), device
         self._models: DiffusionModels | None = None
 
     def models(self) -> DiffusionModels:

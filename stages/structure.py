@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from tqdm import tqdm
 
-from pipeline import Stage, UserError
+from pipeline import Stage, UserError, check_seed
 from stages.images import REFERENCE_SIZE, check_filter
 from stages.segment import load_masks
 
@@ -81,7 +81,7 @@ class StructureOptimizer(Stage):
         self.betas, self.eps = tuple(betas), float(eps)
         self.overlap_weight, self.overlap_theta, self.overlap_alpha = float(overlap_weight), float(overlap_theta), float(overlap_alpha)
         self.composite_weight, self.colour_low = float(composite_weight), float(colour_low)
-        self.seed, self.device = int(seed), device
+        self.seed, self.device = check_seed(seed, "structure.seed"), device
 
     def run(self, scene: dict, layers: dict, image: dict) -> dict:
         import torch

@@ -81,7 +81,7 @@ import numpy as np
 from scipy import ndimage
 from tqdm import tqdm
 
-from pipeline import Stage, UserError
+from pipeline import Stage, UserError, check_seed
 from stages.images import REFERENCE_SIZE, check_filter, draws_background_again, length_scale, mostly_inside, prefilter_for
 from stages.init_paths import check_outline, outline_tolerance, trace_path
 from stages.masks import BoxedMask
@@ -170,7 +170,7 @@ class VisualRefinement(Stage):
                  patch_threshold: float | None = None, keep_best: bool = False, random_positions: bool = False,
                  seed: int = 0, device: str = "cpu", filter_radius: float | None = None, filter_radius_photo: float | None = None):
         self.keep_best = bool(keep_best)
-        self.random_positions, self.seed = bool(random_positions), int(seed)
+        self.random_positions, self.seed = bool(random_positions), check_seed(seed, "visual.seed")
         self._rng = None  # random_positions' generator, seeded anew by run()
         self.filter_radius, self.filter_radius_photo = check_filter(filter_radius, filter_radius_photo, "visual")
         if final_cleanup not in ("none", "plain", "all"):

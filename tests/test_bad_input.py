@@ -79,6 +79,8 @@ def test_bad_image_exits_2_with_one_line(kind, tmp_path, filled_cache):
         (["num_paths=0"], "num_paths"),
         (["simplifier.lambdas=[-1]"], "lambdas"),
         (["raster.filter_radius=0"], "filter_radius"),
+        (["seed=-1"], "seed"),
+        (["method=live", "method.optimize.seed=-3"], "visual.seed"),
     ],
 )
 def test_bad_option_exits_2(overrides, needle, tmp_path, cache_dir, image_file):
