@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 from pathlib import Path
 
 import cv2
@@ -98,11 +99,26 @@ def _to_rgba(image: Image.Image) -> np.ndarray:
     return array.astype(np.float64)
 
 
+def canvas_shape(height: int, width: int, size: int) -> tuple[int, int]:
+    """(height, width) in pixels of an input of ``height`` x ``width`` px fitted to a canvas
+    whose long side is ``size``. Raises ``UserError`` when the short side would fall under
+    ``MIN_SIDE`` (a long, thin input on a small canvas), saying which ``canvas.size`` does."""
+    scale = size / max(height, width)
+    new_h, new_w = max(1, round(height * scale)), max(1, round(width * scale))
+    if min(new_w, new_h) < MIN_SIDE:
+        needed = math.ceil((MIN_SIDE - 0.5) * max(height, width) / min(height, width))
+        remedy = f"pass canvas.size={needed} or more, or crop it" if needed <= MAX_CANVAS else "crop it"
+        raise UserError(f"the input is {width}x{height} px: on a {size} px canvas its short side would be "
+                        f"{min(new_w, new_h)} px, under the {MIN_SIDE} needed; {remedy}")
+    return new_h, new_w
+
+
 def fit_canvas(rgb: np.ndarray, size: int) -> np.ndarray:
-    """Resize so that the long side is ``size`` pixels, keeping the aspect ratio."""
+    """Resize so that the long side is ``size`` pixels, keeping the aspect ratio
+    (``canvas_shape``, which raises for a canvas too thin)."""
     height, width = rgb.shape[:2]
     scale = size / max(height, width)
-    new_w, new_h = max(1, round(width * scale)), max(1, round(height * scale))
+    new_h, new_w = canvas_shape(height, width, size)
     if (new_w, new_h) == (width, height):
         return rgb.astype(np.float32)
     interpolation = cv2.INTER_AREA if scale < 1 else cv2.INTER_CUBIC
@@ -125,7 +141,9 @@ class LoadImage(Stage):
 
     def _pixels(self) -> np.ndarray:
         if self._decoded is None:
-            self._decoded = decode(self.path, self.background)
+            decoded = decode(self.path, self.background)
+            canvas_shape(*decoded.shape[:2], self.size)  # a canvas too thin fails before anything runs
+            self._decoded = decoded
         return self._decoded
 
     def fingerprint(self) -> str:

@@ -38,13 +38,16 @@ def _make(kind, tmp_path):
     if kind == "tiny":
         Image.new("RGB", (1, 1), (255, 0, 0)).save(path)
         return [f"input={path}"], "1x1"
+    if kind == "thin":  # readable, but a canvas of 32 px leaves it 1 px high
+        Image.new("RGB", (400, 10), (255, 0, 0)).save(path)
+        return [f"input={path}"], "canvas.size=300 or more"
     if kind == "huge_header":
         _png_header_only(path, 30000, 30000)
         return [f"input={path}"], "30000x30000"
     raise AssertionError(kind)
 
 
-KINDS = ["missing", "directory", "text", "truncated", "empty", "tiny", "huge_header"]
+KINDS = ["missing", "directory", "text", "truncated", "empty", "tiny", "thin", "huge_header"]
 
 
 @pytest.fixture(scope="module")
