@@ -110,8 +110,15 @@ def check_settings(cfg) -> None:
 
 def cache_root(cfg) -> Path:
     """``cache_dir``; unset: the checkout's cache/, or the user's cache folder for an installed copy."""
-    if cfg.cache_dir:
-        return Path(cfg.cache_dir).expanduser().absolute()
+    return default_cache_root(cfg.cache_dir)
+
+
+def default_cache_root(cache_dir: str | None = None) -> Path:
+    """``cache_dir`` (``LAYERVEC_CACHE_DIR`` when None); unset too: the checkout's cache/, or
+    the user's cache folder for an installed copy."""
+    cache_dir = cache_dir or os.environ.get("LAYERVEC_CACHE_DIR")
+    if cache_dir:
+        return Path(cache_dir).expanduser().absolute()
     if CHECKOUT:
         return CHECKOUT / "cache"
     return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache").expanduser() / "layervec"

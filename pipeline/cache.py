@@ -8,7 +8,8 @@ Layout under the root::
 
 An entry is published by writing it into ``tmp/`` and renaming it into place, so a
 reader never sees a half-written entry. Every read checks the manifest's checksums; an
-entry that fails is treated as missing and removed, never trusted.
+entry that fails is treated as missing and removed, never trusted. A read that finds an
+entry intact marks it used (its manifest's modification time), which ``prune`` goes by.
 """
 from __future__ import annotations
 
@@ -72,6 +73,8 @@ class Cache:
         except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
             log.warning("cache entry %s is damaged (%s); it will be recomputed", key[:12], error)
             return None
+        with contextlib.suppress(OSError):  # a read-only cache is still readable
+            os.utime(folder / MANIFEST)
         return manifest
 
     def load(self, key: str) -> dict[str, Any] | None:
@@ -120,6 +123,43 @@ class Cache:
         trash = self.root / "tmp" / f"discard.{folder.name}.{uuid.uuid4().hex[:8]}"
         os.replace(folder, trash)
         shutil.rmtree(trash, ignore_errors=True)
+
+    # -- pruning ---------------------------------------------------------------
+    def entries(self) -> list[tuple[str, int, float]]:
+        """Every published entry as (key, bytes, last used as a Unix time), least recently
+        used first."""
+        found = []
+        for folder in (self.root / "objects").glob("*/*"):
+            with contextlib.suppress(OSError):  # gone while we looked: not an entry any more
+                size = sum(path.stat().st_size for path in folder.iterdir())
+                found.append((folder.name, size, (folder / MANIFEST).stat().st_mtime))
+        return sorted(found, key=lambda entry: (entry[2], entry[0]))
+
+    def prune(self, max_bytes: int | None = None, unused_for: float | None = None,
+              dry_run: bool = False) -> dict[str, int]:
+        """Remove the entries not used for ``unused_for`` seconds, then the least recently
+        used until the rest takes at most ``max_bytes``; also what crashed writers left in
+        ``tmp/``. Each entry goes whole, under its lock, so a run never reads half of one
+        (a run that wanted it computes it again). ``dry_run``: remove nothing, count what
+        would go. Returns the counts: ``removed``, ``freed`` (bytes), ``kept``, ``kept_bytes``.
+        """
+        entries = self.entries()
+        total = sum(size for _, size, _ in entries)
+        cutoff = time.time() - unused_for if unused_for is not None else None
+        removed = freed = 0
+        for key, size, used in entries:
+            if not ((cutoff is not None and used < cutoff) or (max_bytes is not None and total - freed > max_bytes)):
+                break  # least recently used first: every later entry is kept too
+            if not dry_run:
+                with self.lock(key):
+                    self.discard(key)
+            removed, freed = removed + 1, freed + size
+        if not dry_run:
+            for leftover in (self.root / "tmp").iterdir():
+                with contextlib.suppress(OSError):
+                    if time.time() - leftover.stat().st_mtime > self.stale_seconds:
+                        shutil.rmtree(leftover) if leftover.is_dir() else leftover.unlink()
+        return {"removed": removed, "freed": freed, "kept": len(entries) - removed, "kept_bytes": total - freed}
 
     # -- locking ---------------------------------------------------------------
     @contextlib.contextmanager
