@@ -60,6 +60,9 @@ def main(argv=None) -> int:
     parser.add_argument("--dry-run", action="store_true", help="say what would go, remove nothing")
     args = parser.parse_args(argv)
     root = default_cache_root(args.root)
+    if args.root is None and not root.exists():
+        print(f"{root}: no cache yet")  # nothing has run with the default cache
+        return 0
     if not (root / "objects").is_dir():
         print(f"error: {root} is not a layervec cache (no objects/ folder)", file=sys.stderr)
         return 2

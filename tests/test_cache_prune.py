@@ -70,6 +70,9 @@ def test_cache_command_reports_prunes_and_refuses_bad_options(tmp_path):
     missing = subprocess.run([sys.executable, "-m", "layervec.cache_cli", "--root", str(tmp_path / "none")],
                              cwd=REPO, capture_output=True, text=True, timeout=120)
     assert missing.returncode == 2 and "not a layervec cache" in missing.stderr
+    fresh = subprocess.run([sys.executable, "-m", "layervec.cache_cli"], cwd=REPO, capture_output=True, text=True,
+                           timeout=120, env=dict(os.environ, LAYERVEC_CACHE_DIR=str(tmp_path / "unused")))
+    assert fresh.returncode == 0 and "no cache yet" in fresh.stdout and not (tmp_path / "unused").exists()
 
 
 def keys_full(cache):
