@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from pipeline import Stage, UserError
+from pipeline import Stage, UserError, check_flag
 from stages.images import length_scale
 from stages.layer_masks import select_structure
 from stages.segment import flat_or, load_masks
@@ -98,7 +98,7 @@ class DouglasPeuckerInit(Stage):
                  outline: str = "polygon", fit_tolerance: float = 1.0, complete_hidden: bool = False,
                  structure_fraction_flat: float | None = None):
         check_outline(outline, fit_tolerance, "init_paths")
-        self.complete_hidden = bool(complete_hidden)
+        self.complete_hidden = check_flag(complete_hidden, "init_paths.complete_hidden")
         self.outline, self.fit_tolerance = outline, float(fit_tolerance)
         for name, fraction in (("structure_fraction", structure_fraction), ("structure_fraction_flat", structure_fraction_flat)):
             if fraction is not None and not 0 < fraction <= 1:

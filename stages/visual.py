@@ -81,7 +81,7 @@ import numpy as np
 from scipy import ndimage
 from tqdm import tqdm
 
-from pipeline import Stage, UserError, check_seed
+from pipeline import Stage, UserError, check_flag, check_seed
 from stages.images import REFERENCE_SIZE, check_filter, draws_background_again, length_scale, mostly_inside, prefilter_for
 from stages.init_paths import check_outline, outline_tolerance, trace_path
 from stages.masks import BoxedMask
@@ -169,8 +169,8 @@ class VisualRefinement(Stage):
                  plateau_window: int = 10, skip_after_idle: float = 0.0, final_cleanup: str = "none",
                  patch_threshold: float | None = None, keep_best: bool = False, random_positions: bool = False,
                  seed: int = 0, device: str = "cpu", filter_radius: float | None = None, filter_radius_photo: float | None = None):
-        self.keep_best = bool(keep_best)
-        self.random_positions, self.seed = bool(random_positions), check_seed(seed, "visual.seed")
+        self.keep_best = check_flag(keep_best, "visual.keep_best")
+        self.random_positions, self.seed = check_flag(random_positions, "visual.random_positions"), check_seed(seed, "visual.seed")
         self._rng = None  # random_positions' generator, seeded anew by run()
         self.filter_radius, self.filter_radius_photo = check_filter(filter_radius, filter_radius_photo, "visual")
         if final_cleanup not in ("none", "plain", "all"):
@@ -190,7 +190,7 @@ class VisualRefinement(Stage):
         check_outline(outline, fit_tolerance, "visual")
         if contain_in not in ("segment", "structure"):
             raise UserError(f"visual.contain_in must be segment or structure, got {contain_in!r}")
-        self.split_at_objects, self.contain_in = bool(split_at_objects), contain_in
+        self.split_at_objects, self.contain_in = check_flag(split_at_objects, "visual.split_at_objects"), contain_in
         self.outline, self.fit_tolerance = outline, float(fit_tolerance)
         if rounds < 1 or not 0 < add_fraction <= 1 or bins < 1:
             raise UserError("visual.rounds and visual.bins must be >= 1, visual.add_fraction in (0, 1]")
@@ -221,7 +221,7 @@ class VisualRefinement(Stage):
             raise UserError(f"visual.contain_weight must be >= 0, got {contain_weight!r}")
         self.udf_distance = None if udf_distance is None else float(udf_distance)
         self.xing_weight, self.contain_weight = float(xing_weight), float(contain_weight)
-        self.cleanup, self.init_shape, self.device = bool(cleanup), init_shape, device
+        self.cleanup, self.init_shape, self.device = check_flag(cleanup, "visual.cleanup"), init_shape, device
         self.init_radius = None if init_radius is None else float(init_radius)
 
     # -- pieces of a round ----------------------------------------------------------------

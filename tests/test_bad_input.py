@@ -84,6 +84,7 @@ def test_bad_image_exits_2_with_one_line(kind, tmp_path, filled_cache):
         (["raster.filter_radius=0"], "filter_radius"),
         (["seed=-1"], "seed"),
         (["method=live", "method.optimize.seed=-3"], "visual.seed"),
+        (["visual.keep_best=maybe"], "visual.keep_best must be true or false"),
     ],
 )
 def test_bad_option_exits_2(overrides, needle, tmp_path, cache_dir, image_file):
