@@ -27,11 +27,12 @@ def parse_size(text: str) -> int:
 
 
 def parse_days(text: str) -> float:
+    """Days from a number >= 0 (NaN and words refused)."""
     try:
         days = float(text)
     except ValueError:
-        days = -1.0
-    if not days >= 0:
+        days = float("nan")
+    if not days >= 0:  # also false for NaN
         raise argparse.ArgumentTypeError(f"days must be a number >= 0, got {text!r}")
     return days
 

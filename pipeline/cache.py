@@ -157,8 +157,12 @@ class Cache:
         if not dry_run:
             for leftover in (self.root / "tmp").iterdir():
                 with contextlib.suppress(OSError):
-                    if time.time() - leftover.stat().st_mtime > self.stale_seconds:
-                        shutil.rmtree(leftover) if leftover.is_dir() else leftover.unlink()
+                    if time.time() - leftover.stat().st_mtime <= self.stale_seconds:
+                        continue  # a writer may still be at work on it
+                    if leftover.is_dir():
+                        shutil.rmtree(leftover)
+                    else:
+                        leftover.unlink()
         return {"removed": removed, "freed": freed, "kept": len(entries) - removed, "kept_bytes": total - freed}
 
     # -- locking ---------------------------------------------------------------
