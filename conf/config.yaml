@@ -121,6 +121,7 @@ visual:
   seed: ${seed}             # ... drawn from this seed
   final_cleanup: plain      # after the last round: plain = the nearly invisible paths mostly on the plain background, and the patches of its colour there | all | none (the paper)
   patch_threshold: 21.0     # ... but a patch whose removal changes the render by more than this (as remove_threshold) stays: it hides a defect that would show (null = every patch goes)
+  final_cleanup_tolerance: null  # ... with all: the removals together raise the squared error by at most this share of it (null: no bound)
   skip_after_idle: 0.2      # a middle round keeping less than this share of its new paths skips to the last round (0 = the paper's schedule)
   background: ${canvas.background}
   device: ${device}

@@ -52,6 +52,10 @@ over more stays: a frozen structure path that cuts across a notch of the backgro
 (a beetle's, between its wing and head) would show a wedge of its colour there; ``all``,
 every path, so an image that is done before the budget keeps no nearly invisible slivers
 (flat artwork keeps about a quarter of its paths, at some fidelity); ``none``, the paper.
+Each removal is judged alone, so many of them can add up to a visible loss; with
+``final_cleanup_tolerance`` the removals of ``all`` together raise the squared error by at
+most that share of it, the cheapest judged first, so that a larger budget, which leaves more
+such paths, does not end further from the input.
 
 ``skip_after_idle`` (not in the paper): a middle round after the first whose clean-up kept
 less than this share of the paths it added shows that no error region is left that a path
@@ -167,7 +171,8 @@ class VisualRefinement(Stage):
                  outline: str = "polygon", fit_tolerance: float = 1.0, split_at_objects: bool = False,
                  contain_in: str = "segment", plain_background: float | None = None, plateau_tolerance: float = 0.0,
                  plateau_window: int = 10, skip_after_idle: float = 0.0, final_cleanup: str = "none",
-                 patch_threshold: float | None = None, keep_best: bool = False, random_positions: bool = False,
+                 patch_threshold: float | None = None, final_cleanup_tolerance: float | None = None,
+                 keep_best: bool = False, random_positions: bool = False,
                  seed: int = 0, device: str = "cpu", filter_radius: float | None = None, filter_radius_photo: float | None = None):
         self.keep_best = check_flag(keep_best, "visual.keep_best")
         self.random_positions, self.seed = check_flag(random_positions, "visual.random_positions"), check_seed(seed, "visual.seed")
@@ -177,6 +182,9 @@ class VisualRefinement(Stage):
             raise UserError(f"visual.final_cleanup must be none, plain or all, got {final_cleanup!r}")
         self.final_cleanup = final_cleanup
         self.patch_threshold = None if patch_threshold is None else float(patch_threshold)
+        if final_cleanup_tolerance is not None and not final_cleanup_tolerance >= 0:
+            raise UserError(f"visual.final_cleanup_tolerance must be >= 0 (or null), got {final_cleanup_tolerance!r}")
+        self.final_cleanup_tolerance = None if final_cleanup_tolerance is None else float(final_cleanup_tolerance)
         if not 0 <= skip_after_idle <= 1:
             raise UserError(f"visual.skip_after_idle must be in [0, 1], got {skip_after_idle!r}")
         self.skip_after_idle = float(skip_after_idle)
@@ -465,27 +473,60 @@ class VisualRefinement(Stage):
         scene.paths = [p for k, p in enumerate(scene.paths) if k not in indices]
         return len(indices)
 
-    def remove_invisible(self, scene: Scene, among: set[int] | None = None, threshold: float | None = None) -> int:
+    def remove_invisible(self, scene: Scene, among: set[int] | None = None, threshold: float | None = None,
+                         target: torch.Tensor | None = None, tolerance: float | None = None) -> int:
         """Drop visual paths (of the indices ``among``, None = all) whose absence changes the
-        render by <= ``threshold`` (at 512 x 512; None = ``remove_threshold``)."""
+        render by <= ``threshold`` (at 512 x 512; None = ``remove_threshold``).
+
+        With ``target`` (H, W, 3) in [0, 1] and ``tolerance``, the removals together raise
+        the squared error to the target by at most ``tolerance`` times what it was: the paths
+        whose absence costs least are judged first, and a path that would pass the bound stays.
+        """
         import torch
 
-        from vector.raster import removal_change, scene_coverage
+        from vector.raster import composite_box, removal_change, scene_coverage
 
         threshold = (self.remove_threshold if threshold is None else threshold) * self._area
         if not scene.paths:
             return 0
+        bounded = target is not None and tolerance is not None
         with torch.no_grad():
             cov = scene_coverage(scene)
             fills = torch.stack([p.fill for p in scene.paths])
+            candidates = [k for k, path in enumerate(scene.paths)
+                          if not path.frozen and (among is None or k in among)]
             removed: set[int] = set()
+            if bounded:
+                current = composite_box(cov, fills, self._bg, (0, 0, cov.width, cov.height))
+                allowed = float(tolerance) * float(((current - target) ** 2).double().sum())
+
+                def cost(k: int, kept) -> tuple[float, torch.Tensor | None]:
+                    """The squared error that leaving out path k adds, and the box without it."""
+                    x0, y0, x1, y1 = kept.boxes[k]
+                    if x1 <= x0 or y1 <= y0:
+                        return 0.0, None
+                    keep = [j != k and j not in removed for j in range(len(scene))]
+                    without = composite_box(cov.only(keep), fills, self._bg, kept.boxes[k])
+                    goal = target[y0:y1, x0:x1]
+                    return float(((without - goal) ** 2).double().sum()
+                                 - ((current[y0:y1, x0:x1] - goal) ** 2).double().sum()), without
+
+                everything = cov.only([True] * len(scene))
+                candidates.sort(key=lambda k: cost(k, everything)[0])
             # One path at a time, each judged in the render left by the removals before it.
-            for k, path in enumerate(scene.paths):
-                if path.frozen or (among is not None and k not in among):
-                    continue
+            for k in candidates:
                 kept = cov.only([j not in removed for j in range(len(scene))])
-                if removal_change(kept, fills, self._bg, k) <= threshold:
-                    removed.add(k)
+                if removal_change(kept, fills, self._bg, k) > threshold:
+                    continue
+                if bounded:
+                    added, without = cost(k, kept)
+                    if added > allowed:
+                        continue
+                    allowed -= max(added, 0.0)
+                    if without is not None:
+                        x0, y0, x1, y1 = kept.boxes[k]
+                        current[y0:y1, x0:x1] = without
+                removed.add(k)
         return self.drop(scene, removed)
 
     def merge_similar(self, scene: Scene) -> int:
@@ -621,7 +662,7 @@ class VisualRefinement(Stage):
                 merged = self.merge_similar(scene)
                 losses += self.optimise(scene, target, self.cleanup_iterations, f"clean-up {round_index}")
             elif last and self.final_cleanup == "all":
-                removed = self.remove_invisible(scene)
+                removed = self.remove_invisible(scene, target=target, tolerance=self.final_cleanup_tolerance)
             elif last and self.final_cleanup == "plain" and self._plain is not None:
                 # No fidelity steps follow: a patch dropped here leaves a few pixels of
                 # overshoot, which further steps would only cover with a new patch.

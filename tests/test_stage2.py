@@ -209,6 +209,49 @@ def test_the_final_clean_up_leaves_no_path_it_would_remove():
     assert error[1] <= error[0] + 1e-4
 
 
+def test_the_bounded_final_removal_keeps_the_added_error_within_its_share():
+    from vector.raster import render_scene
+
+    target = torch.full((64, 64, 3), 0.9)
+    target[8:56, 8:56] = 0.1  # a dark square, mostly left undrawn: the error the scene starts with
+
+    def scene_with_patches():
+        scene = simple_scene()
+        for x, side in ((32, 5), (12, 2), (22, 3)):  # dark patches on it: each one's removal adds error
+            scene.append(square(x, 30, side), (0.1, 0.1, 0.1, 1.0), layer=1, role="visual")
+        scene.append(square(2, 2, 3), (1.0, 0.0, 0.0, 1.0), layer=1, role="visual")  # red on grey: its removal helps
+        return scene
+
+    def error(scene):
+        return float(((render_scene(scene).detach() - target) ** 2).double().sum())
+
+    stage = refinement(remove_threshold=1e6)  # every path passes the render-change test alone
+    before = error(scene_with_patches())
+    costs = []
+    for k in (1, 2, 3):
+        without = scene_with_patches()
+        without.paths.pop(k)
+        costs.append(error(without) - before)
+    large, small, middle = costs
+    assert 0 < small < middle < large and small + middle < large
+
+    unbounded = scene_with_patches()
+    assert stage.remove_invisible(unbounded) == 4
+    strict = scene_with_patches()
+    assert stage.remove_invisible(strict, target=target, tolerance=0.0) == 1
+    assert [p.fill[0].item() for p in strict.paths[1:]] == pytest.approx([0.1, 0.1, 0.1])
+    # Room for the large patch and half the small one; judged cheapest first, the small and
+    # the middle one go and the large one stays (in document order the large one would go).
+    tolerance = (large + 0.5 * small) / before
+    bounded = scene_with_patches()
+    ids = [p.id for p in bounded.paths]
+    assert stage.remove_invisible(bounded, target=target, tolerance=tolerance) == 3
+    assert [p.id for p in bounded.paths] == [ids[0], ids[1]]
+    assert error(bounded) <= (1 + tolerance) * before
+    with pytest.raises(Exception, match="final_cleanup_tolerance"):
+        VisualRefinement(num_paths=4, final_cleanup_tolerance=-0.1)
+
+
 def test_the_plain_clean_up_judges_only_the_paths_on_the_plain_background():
     scene = simple_scene()
     scene.append(square(20, 20, 20), (0.8, 0.1, 0.1, 1.0), layer=1, frozen=True)     # an object

@@ -10,3 +10,4 @@ refit:
   iterations: 100
 visual:
   final_cleanup: all
+  final_cleanup_tolerance: 0.1
