@@ -82,6 +82,8 @@ def show(value) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("overrides", nargs="*", help="config overrides for the layered method, key=value")
+    parser.add_argument("--every", nargs="*", default=[], metavar="KEY=VALUE",
+                        help="config overrides for every method (polish.iterations=100)")
     parser.add_argument("--out", default="/tmp/layervec-objects", help="parent of the run folders")
     parser.add_argument("--data", type=Path, default=REPO / "data", help="folder of PNG images with SVG sources beside them")
     parser.add_argument("--images", nargs="*", default=None, help="default: every PNG of --data with an .svg beside it")
@@ -118,7 +120,7 @@ def main() -> None:
             for seed in args.seeds:
                 for name in images:
                     overrides = [f"input={folder / (name + '.png')}", f"canvas.size={args.size}", f"num_paths={paths}",
-                                 "evaluation/segmenter=svg", f"seed={seed}", *METHODS[method]]
+                                 "evaluation/segmenter=svg", f"seed={seed}", *METHODS[method], *args.every]
                     if method == "layered":
                         overrides += args.overrides
                     cfg = compose(overrides)

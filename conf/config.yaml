@@ -134,6 +134,20 @@ export:
   fill_rule: nonzero
   size: input               # the SVG's width and height: input (the input's own pixels; the canvas is the viewBox) | canvas
 
+polish:                     # every path's points and colours fitted once more after the last optimisation (not in the paper)
+  _target_: stages.polish.Polish
+  iterations: 0             # Adam steps on all paths together; 0 = none (the paper)
+  against: viewer           # the error of the SVG as resvg draws it, the gradient from the rasterizer | raster (the rasterizer's own render)
+  lr_points: 0.1            # px at 512
+  lr_colours: 0.002
+  betas: [0.9, 0.9]
+  eps: 1.0e-6
+  background: ${canvas.background}
+  fill_rule: ${export.fill_rule}
+  device: ${device}
+  filter_radius: ${raster.filter_radius}
+  filter_radius_photo: ${raster.filter_radius_photo}
+
 # The same figures for every method (stages/evaluate.py). The VeC masks come from
 # evaluation.segmenter (conf/evaluation/segmenter/), a segmentation of the input whatever
 # segmenter the method itself uses: coarse (default), nested, or sam (the paper's).

@@ -16,6 +16,7 @@ stages:
   load: {config: load}
   init_paths: {config: baselines.random_paths, inputs: {image: load}}
   visual: {config: method.optimize, inputs: {scene: init_paths, image: load}}
-  export: {config: export, inputs: {scene: visual, image: load}}
+  polish: {config: polish, inputs: {scene: visual, image: load}}
+  export: {config: export, inputs: {scene: polish, image: load}}
   reference_segment: {config: evaluation.segmenter, inputs: {image: load}, report: false}
   evaluate: {config: evaluation.metrics, inputs: {export: export, image: load, segmentation: reference_segment}}

@@ -10,6 +10,7 @@ stages:
   color: {config: color, inputs: {scene: structure, image: load}}
   refit: {config: refit, inputs: {scene: color, image: load}}
   visual: {config: visual, inputs: {scene: refit, image: load, masks: segment}}
-  export: {config: export, inputs: {scene: visual, image: load}}
+  polish: {config: polish, inputs: {scene: visual, image: load}}
+  export: {config: export, inputs: {scene: polish, image: load}}
   reference_segment: {config: evaluation.segmenter, inputs: {image: load}, report: false}
   evaluate: {config: evaluation.metrics, inputs: {export: export, image: load, segmentation: reference_segment}}

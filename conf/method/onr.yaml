@@ -40,6 +40,7 @@ stages:
   optimize: {config: method.optimize_all, inputs: {scene: init_paths, image: load}}
   reduce: {config: method.reduce, inputs: {scene: optimize}}
   visual: {config: method.optimize_kept, inputs: {scene: reduce, image: load}}
-  export: {config: export, inputs: {scene: visual, image: load}}
+  polish: {config: polish, inputs: {scene: visual, image: load}}
+  export: {config: export, inputs: {scene: polish, image: load}}
   reference_segment: {config: evaluation.segmenter, inputs: {image: load}, report: false}
   evaluate: {config: evaluation.metrics, inputs: {export: export, image: load, segmentation: reference_segment}}
