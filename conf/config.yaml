@@ -138,6 +138,7 @@ polish:                     # every path's points and colours fitted once more a
   _target_: stages.polish.Polish
   iterations: 0             # Adam steps on all paths together; 0 = none (the paper)
   against: viewer           # the error of the SVG as resvg draws it, the gradient from the rasterizer | raster (the rasterizer's own render)
+  paths: structure          # whose points move: structure (the structure paths; all where a scene has none, as a baseline's) | all; every colour is fitted
   lr_points: 0.1            # px at 512
   lr_colours: 0.002
   betas: [0.9, 0.9]

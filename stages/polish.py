@@ -1,10 +1,10 @@
-"""After the last optimisation: every path's points and colours fitted once more, in small steps.
+"""After the last optimisation: the paths' points and colours fitted once more, in small steps.
 
 Stage I and Stage II each move only their own paths, with steps sized to travel (Stage II:
 ``visual.lr_points``), and the structure stays frozen while the detail is placed, so the
-edges of the finished scene are rarely where one more joint fit would put them. A few Adam
-steps on all paths together, a tenth of a pixel at most at a time, settle them (not in the
-paper; ``polish.iterations=0``, the default, passes the scene on untouched).
+edges of the finished scene are rarely where one more fit of the whole picture would put
+them. A few Adam steps on every path together, about a tenth of a pixel at a time, settle
+them (not in the paper; ``polish.iterations=0``, the default, passes the scene on untouched).
 
 ``against`` picks the picture whose error is fitted:
 - ``viewer``: the SVG as a viewer draws it (resvg, the picture ``svg_mse`` scores), with
@@ -14,6 +14,10 @@ paper; ``polish.iterations=0``, the default, passes the scene on untouched).
   coverage to quarters of a pixel), and a fit of the rasterizer's own picture places edges
   where the rasterizer, not the viewer, matches the input;
 - ``raster``: the rasterizer's own render, as every other stage fits.
+
+``paths``: ``all`` moves every path's points; ``structure`` only the structure paths'
+(a scene without any, a baseline's, moves all), so that the detail paths stay where Stage
+II placed them, inside their objects; every path's colour is fitted either way.
 
 The scene of lowest error among those the steps pass through is kept, the one it started
 from included, so the error measured ``against`` never rises. A path covering the whole
@@ -37,7 +41,7 @@ class Polish(Stage):
     VERSION = 1
     LIBRARIES = ("torch", "numpy", "resvg-py")
 
-    def __init__(self, iterations: int = 0, against: str = "viewer", lr_points: float = 0.1,
+    def __init__(self, iterations: int = 0, against: str = "viewer", paths: str = "structure", lr_points: float = 0.1,
                  lr_colours: float = 0.002, betas=(0.9, 0.9), eps: float = 1e-6, background=(1.0, 1.0, 1.0),
                  fill_rule: str = "nonzero", device: str = "cpu", filter_radius: float | None = None,
                  filter_radius_photo: float | None = None):
@@ -46,7 +50,9 @@ class Polish(Stage):
         if against not in ("viewer", "raster"):
             raise UserError(f"polish.against must be viewer or raster, got {against!r}")
         self.filter_radius, self.filter_radius_photo = check_filter(filter_radius, filter_radius_photo, "polish")
-        self.iterations, self.against = int(iterations), against
+        if paths not in ("all", "structure"):
+            raise UserError(f"polish.paths must be all or structure, got {paths!r}")
+        self.iterations, self.against, self.paths = int(iterations), against, paths
         self.lr_points, self.lr_colours = float(lr_points), float(lr_colours)
         self.betas, self.eps = tuple(float(b) for b in betas), float(eps)
         self.background, self.fill_rule, self.device = tuple(float(c) for c in background), fill_rule, device
@@ -78,7 +84,10 @@ class Polish(Stage):
         with prefilter_for(picture, self.filter_radius, self.filter_radius_photo):
             with torch.no_grad():
                 cov = coverage([p.points for p in paths.paths], paths.width, paths.height, ids=ids, contours=contours)
-                moving = [not cov.covers_canvas(k) for k in range(len(paths))]
+                roles = {p.role for p in paths.paths}
+                # A scene without structure paths (a baseline's) moves all of its paths.
+                moved = roles if self.paths == "all" or "structure" not in roles else {"structure"}
+                moving = [p.role in moved and not cov.covers_canvas(k) for k, p in enumerate(paths.paths)]
             points = [p.points.clone().requires_grad_(move) for p, move in zip(paths.paths, moving)]
             fills = [p.fill.clone().requires_grad_() for p in paths.paths]
             groups = [{"params": [p for p, move in zip(points, moving) if move],

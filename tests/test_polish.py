@@ -54,6 +54,23 @@ def test_polish_moves_the_edges_onto_the_input_and_keeps_the_backdrop(against):
         assert report["after"] == pytest.approx(viewer_error(out, target), rel=1e-4)
 
 
+def test_polishing_the_structure_leaves_the_detail_paths_where_they_are():
+    target = picture_of(scene_with(8.4))
+    start = scene_with(9.0)
+    start.paths[1].role = "structure"
+    out = Scene.from_arrays(Polish(iterations=10, paths="structure", lr_points=4.0).run(
+        scene=start.to_arrays(), image={"image": target}))
+    assert torch.equal(out.paths[2].points, start.paths[2].points)  # the detail path
+    assert not torch.equal(out.paths[1].points, start.paths[1].points)
+    # A scene without structure paths (a baseline's) moves all of them.
+    flat = scene_with(9.0)
+    for path in flat.paths:
+        path.role = "visual"
+    out = Scene.from_arrays(Polish(iterations=10, paths="structure", lr_points=4.0).run(
+        scene=flat.to_arrays(), image={"image": target}))
+    assert not torch.equal(out.paths[1].points, flat.paths[1].points)
+
+
 def test_the_kept_scene_is_never_worse_than_the_one_it_started_from():
     # A scene that already matches its input: steps can only stray, the start is kept.
     scene = scene_with(8.0)
@@ -66,5 +83,7 @@ def test_the_kept_scene_is_never_worse_than_the_one_it_started_from():
 def test_bad_polish_options_are_refused():
     with pytest.raises(UserError, match="against"):
         Polish(against="screen")
+    with pytest.raises(UserError, match="polish.paths"):
+        Polish(paths="some")
     with pytest.raises(UserError, match="polish.iterations"):
         Polish(iterations=-1)
