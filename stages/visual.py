@@ -480,7 +480,7 @@ class VisualRefinement(Stage):
 
         With ``target`` (H, W, 3) in [0, 1] and ``tolerance``, the removals together raise
         the squared error to the target by at most ``tolerance`` times what it was: the paths
-        whose absence costs least are judged first, and a path that would pass the bound stays.
+        whose absence costs least are judged first, and a path whose removal would break the bound stays.
         """
         import torch
 
