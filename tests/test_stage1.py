@@ -303,7 +303,7 @@ def test_structure_iterations_recompute_structure_and_colour_only(tmp_path, imag
     status = {name: record["status"] for name, record in lineage.items()}
     assert status == {"load": "hit", "simplify": "hit", "segment": "hit", "layer_masks": "hit",
                       "init_paths": "hit", "structure": "computed", "color": "computed", "refit": "computed",
-                      "visual": "computed", "export": "computed", "reference_segment": "hit", "evaluate": "computed"}
+                      "visual": "computed", "polish": "computed", "export": "computed", "reference_segment": "hit", "evaluate": "computed"}
     for name in ("structure.svg", "layers/structure_upto_0.png", "metrics.json"):
         assert (tmp_path / "b" / name).exists()
     metrics = json.loads((tmp_path / "b" / "metrics.json").read_text())

@@ -351,7 +351,7 @@ def test_end_to_end_run_folder_follows_the_contract(tmp_path, image_file):
     assert metrics["psnr"] == pytest.approx(10 * math.log10(1 / metrics["mse"]), abs=0.01)
     assert metrics["num_layers"] == len({g.get("data-layer") for g in groups})
     stages = ["load", "simplify", "segment", "layer_masks", "init_paths", "structure", "color", "refit", "visual",
-              "export", "reference_segment", "evaluate"]
+              "polish", "export", "reference_segment", "evaluate"]
     assert set(stages) | {"total", "this_run"} <= set(metrics["seconds"])
     lineage = json.loads((out / "lineage.json").read_text())
     assert list(lineage) == stages
