@@ -120,8 +120,9 @@ class Polish(Stage):
         step, kept_points, kept_fills = best
         for path, p, f in zip(paths.paths, kept_points, kept_fills):
             path.points, path.fill = p, f
-        passed = {key: value for key, value in scene.items() if key not in paths.to_arrays()}
-        return {**passed, **paths.to_arrays(),
+        arrays = paths.to_arrays()
+        passed = {key: value for key, value in scene.items() if key not in arrays}  # what the scene's stage said
+        return {**passed, **arrays,
                 "polish": {"before": float(f"{errors[0]:.6g}"), "after": float(f"{errors[step]:.6g}"), "step": step}}
 
     def report(self, artifact: dict, run_dir: Path) -> dict:
