@@ -500,32 +500,35 @@ class VisualRefinement(Stage):
                 current = composite_box(cov, fills, self._bg, (0, 0, cov.width, cov.height))
                 allowed = float(tolerance) * float(((current - target) ** 2).double().sum())
 
-                def cost(k: int, kept) -> tuple[float, torch.Tensor | None]:
-                    """The squared error that leaving out path k adds, and the box without it."""
-                    x0, y0, x1, y1 = kept.boxes[k]
+                def cost(k: int) -> tuple[float, float, torch.Tensor | None]:
+                    """Path k left out of the render left by the removals so far: how much the
+                    render changes (as ``removal_change``), the squared error it adds, and its
+                    box without it."""
+                    x0, y0, x1, y1 = cov.boxes[k]
                     if x1 <= x0 or y1 <= y0:
-                        return 0.0, None
+                        return 0.0, 0.0, None
                     keep = [j != k and j not in removed for j in range(len(scene))]
-                    without = composite_box(cov.only(keep), fills, self._bg, kept.boxes[k])
-                    goal = target[y0:y1, x0:x1]
-                    return float(((without - goal) ** 2).double().sum()
-                                 - ((current[y0:y1, x0:x1] - goal) ** 2).double().sum()), without
+                    without = composite_box(cov.only(keep), fills, self._bg, cov.boxes[k])
+                    now, goal = current[y0:y1, x0:x1], target[y0:y1, x0:x1]
+                    return (float((now - without).abs().double().sum()),
+                            float(((without - goal) ** 2).double().sum() - ((now - goal) ** 2).double().sum()),
+                            without)
 
-                everything = cov.only([True] * len(scene))
-                candidates.sort(key=lambda k: cost(k, everything)[0])
+                candidates.sort(key=lambda k: cost(k)[1])
             # One path at a time, each judged in the render left by the removals before it.
             for k in candidates:
-                kept = cov.only([j not in removed for j in range(len(scene))])
-                if removal_change(kept, fills, self._bg, k) > threshold:
+                if not bounded:
+                    kept = cov.only([j not in removed for j in range(len(scene))])
+                    if removal_change(kept, fills, self._bg, k) <= threshold:
+                        removed.add(k)
                     continue
-                if bounded:
-                    added, without = cost(k, kept)
-                    if added > allowed:
-                        continue
-                    allowed -= max(added, 0.0)
-                    if without is not None:
-                        x0, y0, x1, y1 = kept.boxes[k]
-                        current[y0:y1, x0:x1] = without
+                change, added, without = cost(k)
+                if change > threshold or added > allowed:
+                    continue
+                allowed -= max(added, 0.0)
+                if without is not None:
+                    x0, y0, x1, y1 = cov.boxes[k]
+                    current[y0:y1, x0:x1] = without
                 removed.add(k)
         return self.drop(scene, removed)
 
