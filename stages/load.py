@@ -75,7 +75,25 @@ def decode(path: str | Path, background=(1.0, 1.0, 1.0)) -> np.ndarray:
     except (OSError, SyntaxError, ValueError, EOFError) as error:
         raise UserError(f"input {str(path)!r} is damaged or truncated ({error})") from error
     rgb, alpha = pixels[..., :3], pixels[..., 3:]
-    return rgb * alpha + _parse_colour(background) * (1.0 - alpha)
+    colour = _parse_colour(background)
+    if hidden_by_background(pixels, colour):
+        shade = "#" + "".join(f"{round(c * 255):02x}" for c in colour)
+        log.warning("input %r: its opaque pixels are nearly the colour of the background %s that transparency is "
+                    "composited over, so little of the picture is left to draw; pass canvas.background=[R,G,B] "
+                    "in [0, 1] (e.g. [0,0,0]) to draw it on another", str(path), shade)
+    return rgb * alpha + colour * (1.0 - alpha)
+
+
+def hidden_by_background(rgba: np.ndarray, background: np.ndarray, tolerance: float = 0.1) -> bool:
+    """Whether compositing ``rgba`` (H, W, 4) in [0, 1] over ``background`` (RGB in [0, 1])
+    hides its picture: transparency shapes it (at least 1 % of the pixels opaque, at least
+    1 % clear) and 95 % of the opaque ones lie within ``tolerance`` (RGB distance) of the
+    background, as a white icon on a transparent canvas does over white."""
+    opaque = rgba[..., 3] >= 0.5
+    if not 0.01 <= float(opaque.mean()) <= 0.99:
+        return False
+    distance = np.linalg.norm(rgba[..., :3][opaque] - background, axis=-1)
+    return float(np.mean(distance <= tolerance)) >= 0.95
 
 
 def _to_rgba(image: Image.Image) -> np.ndarray:

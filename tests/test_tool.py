@@ -243,3 +243,30 @@ def test_batch_inputs_take_a_folder_or_a_glob_and_leave_a_file_alone(tmp_path, i
     assert batch_inputs(image_file) is None and batch_inputs(None) is None
     with pytest.raises(layervec.UserError, match="holds no image"):
         batch_inputs(str(folder / "*.webp"))
+
+
+def test_a_picture_that_its_background_hides_is_named_in_a_warning(tmp_path, caplog):
+    import logging
+
+    from stages.load import decode
+
+    rows, columns = np.mgrid[:40, :40]
+    disc = (columns - 20) ** 2 + (rows - 20) ** 2 < 150
+    pictures = {}
+    for name, colour in {"white": (255, 255, 255), "red": (220, 30, 30)}.items():
+        rgba = np.zeros((40, 40, 4), np.uint8)
+        rgba[disc] = (*colour, 255)
+        pictures[name] = tmp_path / f"{name}.png"
+        Image.fromarray(rgba).save(pictures[name])
+    Image.fromarray(np.full((40, 40, 3), 255, np.uint8)).save(tmp_path / "blank.png")
+
+    def warned(path, background=(1.0, 1.0, 1.0)) -> bool:
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="stages.load"):
+            decode(path, background)
+        return any("canvas.background" in record.getMessage() for record in caplog.records)
+
+    assert warned(pictures["white"])  # a white icon on a transparent canvas, composited over white
+    assert not warned(pictures["white"], (0.0, 0.0, 0.0))
+    assert not warned(pictures["red"])
+    assert not warned(tmp_path / "blank.png")  # no transparency: a white picture is what it is
