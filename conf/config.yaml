@@ -133,6 +133,7 @@ export:
   background: ${canvas.background}
   fill_rule: nonzero
   size: input               # the SVG's width and height: input (the input's own pixels; the canvas is the viewBox) | canvas
+  transparent: auto         # leave the background undrawn, as the input's is: auto (where 1 % of its pixels or more are clear) | true | false
 
 polish:                     # every path's points and colours fitted once more after the last optimisation (not in the paper)
   _target_: stages.polish.Polish
@@ -162,6 +163,7 @@ evaluation:
     seed: ${seed}
     caption: null           # for CLIP similarity (needs local CLIP weights)
     clip_model: openai/clip-vit-base-patch32
+    background: ${canvas.background}   # what an SVG with no background layer is drawn over (a transparent one)
 
 # Baselines (conf/method/diffvg.yaml, live.yaml, sglive.yaml, onr.yaml, vtracer.yaml). Every
 # differentiable method gets the same budget of optimisation steps as the layered one:

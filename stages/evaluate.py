@@ -241,12 +241,14 @@ class Evaluate(Stage):
 
     def __init__(self, vec_masks: int = 4, vec_inside: float = 0.85, vec_touch: float = 0.05,
                  vec_min_share: float = 0.02, seed: int = 0,
-                 caption: str | None = None, clip_model: str = "openai/clip-vit-base-patch32"):
+                 caption: str | None = None, clip_model: str = "openai/clip-vit-base-patch32",
+                 background=(1.0, 1.0, 1.0)):
         if vec_masks < 1 or not 0 < vec_inside <= 1:
             raise UserError("evaluation.metrics.vec_masks must be >= 1 and vec_inside in (0, 1]")
         self.vec_masks, self.vec_inside, self.vec_min_share = int(vec_masks), float(vec_inside), float(vec_min_share)
         self.vec_touch = float(vec_touch)
         self.seed, self.caption, self.clip_model = check_seed(seed, "evaluation.metrics.seed"), caption, clip_model
+        self.background = tuple(float(c) for c in background)
 
     def run(self, export: dict, image: dict, segmentation: dict) -> dict:
         from stages.export import image_metrics
@@ -256,7 +258,7 @@ class Evaluate(Stage):
 
         target, result = image["image"], export["final"]
         scene, background, rule = from_svg(export["final.svg"])
-        background = background if background is not None else (1.0, 1.0, 1.0)
+        background = background if background is not None else self.background  # a transparent SVG
         figures: dict = dict(image_metrics(result, target))
         height, width = target.shape[:2]
         figures["svg_mse"] = round(mse(draw_svg(export["final.svg"], width, height, background), target), 6)

@@ -76,18 +76,27 @@ show();
 class ExportSvg(Stage):
     """``size``: the SVG's width and height: ``input``, the input's own pixels (the canvas
     stays its viewBox, so a 4000 x 3000 photo optimised at 512 px gives a 4000 x 3000 SVG),
-    or ``canvas``."""
+    or ``canvas``. ``transparent``: whether the SVG leaves its background undrawn, so that
+    it shows over whatever it is placed on: ``auto`` where the input is (at least
+    ``CLEAR_SHARE`` of its pixels transparent), ``true``, ``false``. The background layer
+    is then left out when its colour is the one transparency was composited over (within
+    ``SAME_BACKGROUND``); the render and the figures stay those over that colour."""
 
-    VERSION = 3
+    VERSION = 4
     LIBRARIES = ("torch", "scikit-image")
+    CLEAR_SHARE = 0.01
+    SAME_BACKGROUND = 0.1  # RGB distance
 
-    def __init__(self, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero", size: str = "input"):
+    def __init__(self, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero", size: str = "input",
+                 transparent="auto"):
         from pipeline import UserError
 
         if size not in ("input", "canvas"):
             raise UserError(f"export.size must be input or canvas, got {size!r}")
+        if transparent not in ("auto", True, False):
+            raise UserError(f"export.transparent must be auto, true or false, got {transparent!r}")
         self.background = tuple(float(c) for c in background)
-        self.fill_rule, self.size = fill_rule, size
+        self.fill_rule, self.size, self.transparent = fill_rule, size, transparent
 
     def run(self, scene: dict, image: dict) -> dict:
         import torch
@@ -101,7 +110,11 @@ class ExportSvg(Stage):
             height, width = (int(v) for v in image["source_shape"])
             scene.display = (width, height)
         scene, background = split_backdrop(scene, self.background, self.fill_rule)
-        written = to_svg(scene, background, self.fill_rule)
+        clear = self.transparent is True or (self.transparent == "auto" and image.get("clear", 0.0) >= self.CLEAR_SHARE)
+        if clear and np.linalg.norm(np.subtract(background, self.background)) <= self.SAME_BACKGROUND:
+            written, background = to_svg(scene, None, self.fill_rule), self.background
+        else:
+            written = to_svg(scene, background, self.fill_rule)
         back, _, _ = from_svg(written)
         with torch.no_grad():
             final = render_scene(back, background, self.fill_rule).numpy()

@@ -48,6 +48,11 @@ def decode(path: str | Path, background=(1.0, 1.0, 1.0)) -> np.ndarray:
     Alpha is composited over ``background``; grayscale, palette and 16-bit images are
     converted. Raises ``UserError`` with a one-line reason for anything unusable.
     """
+    return decode_with_alpha(path, background)[0]
+
+
+def decode_with_alpha(path: str | Path, background=(1.0, 1.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
+    """``decode``'s RGB and the input's alpha, float64 (H, W) in [0, 1] (ones where it has none)."""
     path = Path(path)
     if not path.exists():
         raise UserError(f"input {str(path)!r} does not exist; pass input=PATH to an image file")
@@ -81,7 +86,7 @@ def decode(path: str | Path, background=(1.0, 1.0, 1.0)) -> np.ndarray:
         log.warning("input %r: its opaque pixels are nearly the colour of the background %s that transparency is "
                     "composited over, so little of the picture is left to draw; pass canvas.background=[R,G,B] "
                     "in [0, 1] (e.g. [0,0,0]) to draw it on another", str(path), shade)
-    return rgb * alpha + colour * (1.0 - alpha)
+    return rgb * alpha + colour * (1.0 - alpha), alpha[..., 0]
 
 
 def hidden_by_background(rgba: np.ndarray, background: np.ndarray, tolerance: float = 0.1) -> bool:
@@ -145,9 +150,12 @@ def fit_canvas(rgb: np.ndarray, size: int) -> np.ndarray:
 
 
 class LoadImage(Stage):
-    """Decode ``path`` and fit it to a canvas whose long side is ``size`` pixels."""
+    """Decode ``path`` and fit it to a canvas whose long side is ``size`` pixels.
 
-    VERSION = 1
+    The artifact's ``clear`` is the share of the input's pixels that are transparent
+    (alpha under a half): the export leaves such a picture's background undrawn."""
+
+    VERSION = 2
     LIBRARIES = ("pillow", "opencv-contrib-python-headless")
     UNKEYED = ("path",)
 
@@ -155,22 +163,28 @@ class LoadImage(Stage):
         if not isinstance(size, int) or isinstance(size, bool) or not (MIN_SIDE <= size <= MAX_CANVAS):
             raise UserError(f"canvas.size must be an integer from {MIN_SIDE} to {MAX_CANVAS}, got {size!r}")
         self.path, self.size, self.background = str(path), size, _parse_colour(background)
-        self._decoded: np.ndarray | None = None
+        self._decoded: tuple[np.ndarray, np.ndarray] | None = None
 
     def _pixels(self) -> np.ndarray:
+        return self._decode()[0]
+
+    def _decode(self) -> tuple[np.ndarray, np.ndarray]:
         if self._decoded is None:
-            decoded = decode(self.path, self.background)
+            decoded, alpha = decode_with_alpha(self.path, self.background)
             canvas_shape(*decoded.shape[:2], self.size)  # a canvas too thin fails before anything runs
-            self._decoded = decoded
+            self._decoded = decoded, alpha
         return self._decoded
 
     def fingerprint(self) -> str:
-        # The key follows the decoded pixels, not the file name or its bytes.
-        return hash_array(self._pixels())
+        # The key follows the decoded pixels, not the file name or its bytes; and the alpha
+        # where there is one, since two inputs composited alike may differ in what is clear.
+        pixels, alpha = self._decode()
+        return hash_array(pixels) if alpha.min() >= 1.0 else hash_array(pixels) + hash_array(alpha)
 
     def run(self) -> dict:
-        image = fit_canvas(self._pixels(), self.size)
-        return {"image": image, "source_shape": list(self._pixels().shape[:2])}
+        pixels, alpha = self._decode()
+        return {"image": fit_canvas(pixels, self.size), "source_shape": list(pixels.shape[:2]),
+                "clear": round(float(np.mean(alpha < 0.5)), 6)}
 
     def report(self, artifact: dict, run_dir: Path) -> dict:
         save_png(artifact["image"], run_dir / "input.png")

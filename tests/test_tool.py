@@ -270,3 +270,28 @@ def test_a_picture_that_its_background_hides_is_named_in_a_warning(tmp_path, cap
     assert not warned(pictures["white"], (0.0, 0.0, 0.0))
     assert not warned(pictures["red"])
     assert not warned(tmp_path / "blank.png")  # no transparency: a white picture is what it is
+
+
+def test_a_transparent_input_gives_an_svg_whose_background_is_left_undrawn(tmp_path):
+    rgba = np.zeros((32, 32, 4), np.uint8)
+    rgba[6:26, 8:24] = (200, 40, 40, 255)
+    composited = rgba[..., :3].copy()
+    composited[rgba[..., 3] == 0] = 255  # the same picture over white, with no alpha
+    settings = dict(num_paths=4, canvas_size=32, overrides=FAST, cache_dir=tmp_path / "cache")
+    clear = layervec.vectorize(rgba, **settings)
+    kept = layervec.vectorize(rgba, **{**settings, "overrides": [*FAST, "export.transparent=false"]})
+    opaque = layervec.vectorize(composited, **settings)
+    assert "<rect" not in clear.svg and 'id="background"' not in clear.svg
+    assert "<rect" in kept.svg and "<rect" in opaque.svg
+    paths = lambda svg: [line for line in svg.splitlines() if "<path" in line]  # noqa: E731
+    assert paths(clear.svg) == paths(kept.svg) == paths(opaque.svg) and paths(clear.svg)
+    assert clear.metrics["mse"] == kept.metrics["mse"] == opaque.metrics["mse"]
+    assert abs(clear.metrics["svg_mse"] - kept.metrics["svg_mse"]) < 1e-4
+
+    # A white shape on a clear canvas, composited over black: the SVG leaves the black out
+    # and is judged over it, as the input was.
+    white = rgba.copy()
+    white[rgba[..., 3] > 0] = (255, 255, 255, 255)
+    on_black = layervec.vectorize(white, **{**settings, "overrides": [*FAST, "canvas.background=[0,0,0]"]})
+    assert "<rect" not in on_black.svg and 'fill="#ffffff"' in on_black.svg
+    assert on_black.metrics["svg_mse"] < 0.01
