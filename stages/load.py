@@ -165,9 +165,6 @@ class LoadImage(Stage):
         self.path, self.size, self.background = str(path), size, _parse_colour(background)
         self._decoded: tuple[np.ndarray, np.ndarray] | None = None
 
-    def _pixels(self) -> np.ndarray:
-        return self._decode()[0]
-
     def _decode(self) -> tuple[np.ndarray, np.ndarray]:
         if self._decoded is None:
             decoded, alpha = decode_with_alpha(self.path, self.background)
