@@ -30,14 +30,21 @@ MAX_CPU_CANVAS = 1024
 log = logging.getLogger("layervec")
 
 
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".tif", ".tiff")
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".gif", ".tif", ".tiff", ".svg")
+
+
+def inputs(paths) -> list[Path]:
+    """The inputs among ``paths``, sorted: the files with an image suffix, less each SVG
+    whose raster of the same name is among them too (it is that raster's source, its true
+    objects, not a second input)."""
+    files = {Path(p) for p in paths if Path(p).is_file() and Path(p).suffix.lower() in IMAGE_SUFFIXES}
+    rasters = {p.with_suffix("") for p in files if p.suffix.lower() != ".svg"}
+    return sorted(p for p in files if p.suffix.lower() != ".svg" or p.with_suffix("") not in rasters)
 
 
 def image_files(folder: Path) -> list[Path]:
-    """The image files of ``folder`` by their suffix, sorted (none when it is not a folder)."""
-    if not folder.is_dir():
-        return []
-    return sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
+    """The inputs (``inputs``) of ``folder``, sorted (none when it is not a folder)."""
+    return inputs(folder.iterdir()) if folder.is_dir() else []
 
 
 def _images_in(folder, with_source: bool = False) -> str:

@@ -25,7 +25,7 @@ def batch_inputs(value) -> list[Path] | None:
     """The image files that ``input`` names when it is a folder or a glob, sorted; None
     when it names one file (or nothing: the bundled sample). Raises ``UserError`` when a
     folder or glob holds no image."""
-    from layervec.app import IMAGE_SUFFIXES, image_files
+    from layervec.app import IMAGE_SUFFIXES, image_files, inputs
 
     if value is None:
         return None
@@ -34,8 +34,7 @@ def batch_inputs(value) -> list[Path] | None:
     if path.is_dir():
         files = image_files(path)
     elif any(c in text for c in GLOB_CHARACTERS) and not path.exists():
-        files = [Path(p) for p in glob.glob(str(path), recursive=True)
-                 if Path(p).is_file() and Path(p).suffix.lower() in IMAGE_SUFFIXES]
+        files = inputs(glob.glob(str(path), recursive=True))
     else:
         return None
     if not files:

@@ -1,12 +1,20 @@
-"""Step 0: read the input raster and fit it to the canvas.
+"""Step 0: read the input and fit it to the canvas.
 
-Output artifact: ``image``, float32 (H, W, 3) RGB in [0, 1], long side ``size`` pixels.
+The input is any raster PIL reads, or an SVG document (``.svg``), which resvg draws
+straight at the canvas size: an emoji's 36 px source gives a sharp 512 px canvas, not an
+upscaled 36 px raster.
+
+Output artifact: ``image``, float32 (H, W, 3) RGB in [0, 1], long side ``size`` pixels;
+``source_shape``, the input's own [height, width] in pixels (an SVG's ``width`` and
+``height`` in CSS pixels), at which the export writes ``final.svg``; ``clear``.
 """
 from __future__ import annotations
 
 import contextlib
 import logging
 import math
+import re
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import cv2
@@ -22,6 +30,10 @@ log = logging.getLogger(__name__)
 MIN_SIDE = 8  # pixels; anything smaller has no structure to vectorize
 MAX_PIXELS = 100_000_000  # about 10000 x 10000; beyond that the header is likely absurd
 MAX_CANVAS = 4096
+SVG_SUFFIX = ".svg"
+# CSS pixels per unit, for an SVG's width and height; resvg's default size when it has neither.
+CSS_UNITS = {"": 1.0, "px": 1.0, "pt": 4 / 3, "pc": 16.0, "mm": 96 / 25.4, "cm": 96 / 2.54, "in": 96.0}
+DEFAULT_SVG_SIZE = 100.0
 
 
 def _parse_colour(value) -> np.ndarray:
@@ -43,7 +55,8 @@ def _own_size_limit():
 
 
 def decode(path: str | Path, background=(1.0, 1.0, 1.0)) -> np.ndarray:
-    """Decode any raster PIL reads into float64 RGB (H, W, 3) in [0, 1].
+    """Decode any raster PIL reads, or an SVG at its own size, into float64 RGB (H, W, 3)
+    in [0, 1].
 
     Alpha is composited over ``background``; grayscale, palette and 16-bit images are
     converted. Raises ``UserError`` with a one-line reason for anything unusable.
@@ -51,8 +64,11 @@ def decode(path: str | Path, background=(1.0, 1.0, 1.0)) -> np.ndarray:
     return decode_with_alpha(path, background)[0]
 
 
-def decode_with_alpha(path: str | Path, background=(1.0, 1.0, 1.0)) -> tuple[np.ndarray, np.ndarray]:
-    """``decode``'s RGB and the input's alpha, float64 (H, W) in [0, 1] (ones where it has none)."""
+def decode_with_alpha(path: str | Path, background=(1.0, 1.0, 1.0),
+                      size: int | None = None) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+    """``decode``'s RGB, the input's alpha, float64 (H, W) in [0, 1] (ones where it has
+    none), and the input's own (height, width) in pixels. An SVG is drawn with its long
+    side ``size`` px when ``size`` is given (a raster keeps its own pixels)."""
     path = Path(path)
     if not path.exists():
         raise UserError(f"input {str(path)!r} does not exist; pass input=PATH to an image file")
@@ -60,6 +76,23 @@ def decode_with_alpha(path: str | Path, background=(1.0, 1.0, 1.0)) -> tuple[np.
         raise UserError(f"input {str(path)!r} is a directory, not an image file")
     if path.stat().st_size == 0:
         raise UserError(f"input {str(path)!r} is an empty file")
+    if path.suffix.lower() == SVG_SUFFIX:
+        pixels, own = _read_svg(path, size)
+    else:
+        pixels = _read_raster(path)
+        own = pixels.shape[:2]
+    rgb, alpha = pixels[..., :3], pixels[..., 3:]
+    colour = _parse_colour(background)
+    if hidden_by_background(pixels, colour):
+        shade = "#" + "".join(f"{round(c * 255):02x}" for c in colour)
+        log.warning("input %r: its opaque pixels are nearly the colour of the background %s that transparency is "
+                    "composited over, so little of the picture is left to draw; pass canvas.background=[R,G,B] "
+                    "in [0, 1] (e.g. [0,0,0]) to draw it on another", str(path), shade)
+    return rgb * alpha + colour * (1.0 - alpha), alpha[..., 0], (int(own[0]), int(own[1]))
+
+
+def _read_raster(path: Path) -> np.ndarray:
+    """Float64 RGBA (H, W, 4) in [0, 1] of a raster file, EXIF orientation applied."""
     try:
         with _own_size_limit(), Image.open(path) as image:
             width, height = image.size
@@ -72,21 +105,68 @@ def decode_with_alpha(path: str | Path, background=(1.0, 1.0, 1.0)) -> tuple[np.
                 raise UserError(f"input {str(path)!r} is {width}x{height} pixels; at least {MIN_SIDE} px per side needed")
             image.load()
             image = ImageOps.exif_transpose(image)
-            pixels = _to_rgba(image)
+            return _to_rgba(image)
     except UserError:
         raise
     except UnidentifiedImageError as error:
         raise UserError(f"input {str(path)!r} is not a readable image ({type(error).__name__})") from error
     except (OSError, SyntaxError, ValueError, EOFError) as error:
         raise UserError(f"input {str(path)!r} is damaged or truncated ({error})") from error
-    rgb, alpha = pixels[..., :3], pixels[..., 3:]
-    colour = _parse_colour(background)
-    if hidden_by_background(pixels, colour):
-        shade = "#" + "".join(f"{round(c * 255):02x}" for c in colour)
-        log.warning("input %r: its opaque pixels are nearly the colour of the background %s that transparency is "
-                    "composited over, so little of the picture is left to draw; pass canvas.background=[R,G,B] "
-                    "in [0, 1] (e.g. [0,0,0]) to draw it on another", str(path), shade)
-    return rgb * alpha + colour * (1.0 - alpha), alpha[..., 0]
+
+
+def _svg_length(value: str | None) -> float | None:
+    """A positive SVG length in CSS pixels; None for a missing, relative (%, em) or bad one."""
+    match = re.fullmatch(r"\s*([0-9.eE+-]+)\s*([a-z]*)\s*", value or "")
+    if not match or match[2] not in CSS_UNITS:
+        return None
+    try:
+        number = float(match[1])
+    except ValueError:
+        return None
+    return number * CSS_UNITS[match[2]] if math.isfinite(number) and number > 0 else None
+
+
+def svg_size(root: ET.Element) -> tuple[float, float]:
+    """(width, height) in CSS pixels of a parsed SVG: its ``width`` and ``height``, the one
+    missing taken from the viewBox's aspect, both missing the viewBox's own size."""
+    try:
+        box = [float(v) for v in re.split(r"[\s,]+", root.get("viewBox", "").strip())]
+    except ValueError:
+        box = []
+    box_size = (box[2], box[3]) if len(box) == 4 and box[2] > 0 and box[3] > 0 else None
+    width, height = _svg_length(root.get("width")), _svg_length(root.get("height"))
+    if width is None and height is None:
+        return box_size or (DEFAULT_SVG_SIZE, DEFAULT_SVG_SIZE)
+    if width is None:
+        return (height * box_size[0] / box_size[1] if box_size else height), height
+    if height is None:
+        return width, (width * box_size[1] / box_size[0] if box_size else width)
+    return width, height
+
+
+def _read_svg(path: Path, size: int | None) -> tuple[np.ndarray, tuple[int, int]]:
+    """Float64 RGBA (H, W, 4) in [0, 1] of an SVG file drawn by resvg with its long side
+    ``size`` px (its own size when None), and its own (height, width) in pixels."""
+    from stages.objects import _local, rasterise
+
+    text = path.read_text(encoding="utf-8", errors="replace")
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as error:
+        raise UserError(f"input {str(path)!r} is not a readable SVG ({error})") from None
+    if _local(root.tag) != "svg":
+        raise UserError(f"input {str(path)!r} is XML but not an SVG document (its root is <{root.tag}>)")
+    width, height = svg_size(root)
+    own = max(1, round(height)), max(1, round(width))
+    if "viewBox" not in root.attrib:  # without one, a larger canvas would show the drawing at its own scale
+        root.set("viewBox", f"0 0 {width:g} {height:g}")
+    root.set("preserveAspectRatio", "none")  # the canvas' rounding may stretch it by under a pixel
+    rows, columns = canvas_shape(*own, size) if size is not None else own
+    try:
+        rgba = rasterise(ET.tostring(root, encoding="unicode"), columns, rows)
+    except ValueError as error:  # resvg refuses the document
+        raise UserError(f"input {str(path)!r} is an SVG that cannot be drawn ({error})") from None
+    return rgba.astype(np.float64), own
 
 
 def hidden_by_background(rgba: np.ndarray, background: np.ndarray, tolerance: float = 0.1) -> bool:
@@ -163,24 +243,26 @@ class LoadImage(Stage):
         if not isinstance(size, int) or isinstance(size, bool) or not (MIN_SIDE <= size <= MAX_CANVAS):
             raise UserError(f"canvas.size must be an integer from {MIN_SIDE} to {MAX_CANVAS}, got {size!r}")
         self.path, self.size, self.background = str(path), size, _parse_colour(background)
-        self._decoded: tuple[np.ndarray, np.ndarray] | None = None
+        self._decoded: tuple[np.ndarray, np.ndarray, tuple[int, int]] | None = None
 
-    def _decode(self) -> tuple[np.ndarray, np.ndarray]:
+    def _decode(self) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
         if self._decoded is None:
-            decoded, alpha = decode_with_alpha(self.path, self.background)
+            decoded, alpha, own = decode_with_alpha(self.path, self.background, self.size)
             canvas_shape(*decoded.shape[:2], self.size)  # a canvas too thin fails before anything runs
-            self._decoded = decoded, alpha
+            self._decoded = decoded, alpha, own
         return self._decoded
 
     def fingerprint(self) -> str:
         # The key follows the decoded pixels, not the file name or its bytes; and the alpha
-        # where there is one, since two inputs composited alike may differ in what is clear.
-        pixels, alpha = self._decode()
-        return hash_array(pixels) if alpha.min() >= 1.0 else hash_array(pixels) + hash_array(alpha)
+        # where there is one, since two inputs composited alike may differ in what is clear;
+        # and an SVG's own size where its pixels do not tell it (final.svg is written at it).
+        pixels, alpha, own = self._decode()
+        key = hash_array(pixels) if alpha.min() >= 1.0 else hash_array(pixels) + hash_array(alpha)
+        return key if own == pixels.shape[:2] else f"{key}:{own[0]}x{own[1]}"
 
     def run(self) -> dict:
-        pixels, alpha = self._decode()
-        return {"image": fit_canvas(pixels, self.size), "source_shape": list(pixels.shape[:2]),
+        pixels, alpha, own = self._decode()
+        return {"image": fit_canvas(pixels, self.size), "source_shape": list(own),
                 "clear": round(float(np.mean(alpha < 0.5)), 6)}
 
     def report(self, artifact: dict, run_dir: Path) -> dict:

@@ -44,10 +44,18 @@ def _make(kind, tmp_path):
     if kind == "huge_header":
         _png_header_only(path, 30000, 30000)
         return [f"input={path}"], "30000x30000"
+    svg = tmp_path / f"{kind}.svg"
+    if kind == "svg_not_xml":
+        svg.write_text('<svg xmlns="http://www.w3.org/2000/svg"><rect width="5"')
+        return [f"input={svg}"], "not a readable SVG"
+    if kind == "svg_other_xml":
+        svg.write_text("<html><body/></html>")
+        return [f"input={svg}"], "not an SVG document"
     raise AssertionError(kind)
 
 
-KINDS = ["missing", "directory", "text", "truncated", "empty", "tiny", "thin", "huge_header"]
+KINDS = ["missing", "directory", "text", "truncated", "empty", "tiny", "thin", "huge_header",
+         "svg_not_xml", "svg_other_xml"]
 
 
 @pytest.fixture(scope="module")

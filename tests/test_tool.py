@@ -243,6 +243,48 @@ def test_batch_inputs_take_a_folder_or_a_glob_and_leave_a_file_alone(tmp_path, i
     assert batch_inputs(image_file) is None and batch_inputs(None) is None
     with pytest.raises(layervec.UserError, match="holds no image"):
         batch_inputs(str(folder / "*.webp"))
+    # An SVG is an input of its own, unless a raster of its name is there: then it is that
+    # raster's source (its true objects).
+    for name in ("a.svg", "c.svg"):
+        (folder / name).write_text(SHAPES_SVG)
+    assert [p.name for p in batch_inputs(folder)] == ["a.jpg", "a.png", "b.png", "c.svg"]
+    assert [p.name for p in batch_inputs(str(folder / "*.svg"))] == ["a.svg", "c.svg"]
+
+
+# A red square and a blue disc on a clear canvas twice as wide as high, 10 x 5 px of its own.
+SHAPES_SVG = ('<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 20 10" width="10" height="5">'
+              '<circle cx="14" cy="5" r="4" fill="#0000ff"/><rect x="1" y="2" width="6" height="6" fill="#ff0000"/></svg>')
+
+
+def test_an_svg_input_is_drawn_at_the_canvas_size_and_written_at_its_own(tmp_path):
+    from stages.load import decode_with_alpha, svg_size
+
+    source = tmp_path / "shapes.svg"
+    source.write_text(SHAPES_SVG)
+    rgb, alpha, own = decode_with_alpha(source, size=64)
+    assert rgb.shape == (32, 64, 3) and own == (5, 10)
+    # Drawn at 64 px, not at its own 10 px and scaled up: the disc's edge is as sharp as resvg draws it.
+    assert np.allclose(rgb[16, 44], (0, 0, 1), atol=1e-6) and np.allclose(rgb[16, 12], (1, 0, 0), atol=1e-6)
+    assert alpha[1, 1] == 0 and rgb[1, 1].min() == 1.0  # clear, composited over white
+    edge = alpha[16, 50:62]
+    assert ((edge > 0.02) & (edge < 0.98)).sum() <= 2  # one anti-aliased pixel across the disc's rim
+
+    import xml.etree.ElementTree as ET
+    size = lambda text: svg_size(ET.fromstring(text))  # noqa: E731
+    assert size('<svg width="2in" height="72pt"/>') == (192, 96)
+    assert size('<svg width="30mm" viewBox="0 0 4 2"/>') == pytest.approx((30 * 96 / 25.4, 15 * 96 / 25.4))
+    assert size('<svg viewBox="0 0 36 36"/>') == (36, 36)
+    assert size('<svg width="50%"/>') == (100, 100)
+
+    result = layervec.vectorize(source, num_paths=6, canvas_size=32, overrides=FAST, cache_dir=tmp_path / "cache")
+    head = result.svg.split("<g", 1)[0]
+    assert 'width="10" height="5"' in head and 'viewBox="0 0 32 16"' in head
+    assert "<rect" not in head  # its clear canvas stays clear
+    assert result.metrics["mse"] < 0.01
+    # Its own objects are the true ones: the .svg beside an input is the input itself.
+    judged = layervec.vectorize(source, num_paths=6, canvas_size=32, overrides=[*FAST, "evaluation/segmenter=svg"],
+                                cache_dir=tmp_path / "cache")
+    assert judged.metrics["edit_iou"] > 0.8
 
 
 def test_a_picture_that_its_background_hides_is_named_in_a_warning(tmp_path, caplog):
