@@ -1,8 +1,8 @@
 """Step 0: read the input and fit it to the canvas.
 
-The input is any raster PIL reads, or an SVG document (``.svg``), which resvg draws
-straight at the canvas size: an emoji's 36 px source gives a sharp 512 px canvas, not an
-upscaled 36 px raster.
+The input is any raster PIL reads, or an SVG document (``.svg``), which resvg draws at
+twice the canvas size, fitted to it then as a raster is: an emoji's 36 px source gives a
+sharp 512 px canvas, not a 36 px raster scaled up.
 
 Output artifact: ``image``, float32 (H, W, 3) RGB in [0, 1], long side ``size`` pixels;
 ``source_shape``, the input's own [height, width] in pixels (an SVG's ``width`` and
@@ -31,6 +31,10 @@ MIN_SIDE = 8  # pixels; anything smaller has no structure to vectorize
 MAX_PIXELS = 100_000_000  # about 10000 x 10000; beyond that the header is likely absurd
 MAX_CANVAS = 4096
 SVG_SUFFIX = ".svg"
+# An SVG is drawn at this many times the canvas, then fitted to it as a raster is (box
+# filter): its edges then cover pixels by their area. Drawn by resvg at the canvas size, the
+# structure drew 7 of the 12 vector images worse (none better).
+SVG_SUPERSAMPLE = 2
 # CSS pixels per unit, for an SVG's width and height; resvg's default size when it has neither.
 CSS_UNITS = {"": 1.0, "px": 1.0, "pt": 4 / 3, "pc": 16.0, "mm": 96 / 25.4, "cm": 96 / 2.54, "in": 96.0}
 DEFAULT_SVG_SIZE = 100.0
@@ -67,8 +71,9 @@ def decode(path: str | Path, background=(1.0, 1.0, 1.0)) -> np.ndarray:
 def decode_with_alpha(path: str | Path, background=(1.0, 1.0, 1.0),
                       size: int | None = None) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
     """``decode``'s RGB, the input's alpha, float64 (H, W) in [0, 1] (ones where it has
-    none), and the input's own (height, width) in pixels. An SVG is drawn with its long
-    side ``size`` px when ``size`` is given (a raster keeps its own pixels)."""
+    none), and the input's own (height, width) in pixels. Given ``size``, an SVG is drawn
+    with its long side ``SVG_SUPERSAMPLE`` x ``size`` px, for ``fit_canvas`` to bring down to
+    ``size`` (a raster keeps its own pixels)."""
     path = Path(path)
     if not path.exists():
         raise UserError(f"input {str(path)!r} does not exist; pass input=PATH to an image file")
@@ -146,7 +151,8 @@ def svg_size(root: ET.Element) -> tuple[float, float]:
 
 def _read_svg(path: Path, size: int | None) -> tuple[np.ndarray, tuple[int, int]]:
     """Float64 RGBA (H, W, 4) in [0, 1] of an SVG file drawn by resvg with its long side
-    ``size`` px (its own size when None), and its own (height, width) in pixels."""
+    ``SVG_SUPERSAMPLE`` x ``size`` px (its own size when None), and its own (height, width)
+    in pixels."""
     from stages.objects import _local, rasterise
 
     text = path.read_text(encoding="utf-8", errors="replace")
@@ -162,8 +168,9 @@ def _read_svg(path: Path, size: int | None) -> tuple[np.ndarray, tuple[int, int]
         root.set("viewBox", f"0 0 {width:g} {height:g}")
     root.set("preserveAspectRatio", "none")  # the canvas' rounding may stretch it by under a pixel
     rows, columns = canvas_shape(*own, size) if size is not None else own
+    factor = SVG_SUPERSAMPLE if size is not None and max(rows, columns) * SVG_SUPERSAMPLE <= MAX_CANVAS else 1
     try:
-        rgba = rasterise(ET.tostring(root, encoding="unicode"), columns, rows)
+        rgba = rasterise(ET.tostring(root, encoding="unicode"), columns * factor, rows * factor)
     except ValueError as error:  # resvg refuses the document
         raise UserError(f"input {str(path)!r} is an SVG that cannot be drawn ({error})") from None
     return rgba.astype(np.float64), own

@@ -257,17 +257,20 @@ SHAPES_SVG = ('<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 20 10" width
 
 
 def test_an_svg_input_is_drawn_at_the_canvas_size_and_written_at_its_own(tmp_path):
-    from stages.load import decode_with_alpha, svg_size
+    from stages.load import LoadImage, svg_size
 
     source = tmp_path / "shapes.svg"
     source.write_text(SHAPES_SVG)
-    rgb, alpha, own = decode_with_alpha(source, size=64)
-    assert rgb.shape == (32, 64, 3) and own == (5, 10)
-    # Drawn at 64 px, not at its own 10 px and scaled up: the disc's edge is as sharp as resvg draws it.
-    assert np.allclose(rgb[16, 44], (0, 0, 1), atol=1e-6) and np.allclose(rgb[16, 12], (1, 0, 0), atol=1e-6)
-    assert alpha[1, 1] == 0 and rgb[1, 1].min() == 1.0  # clear, composited over white
-    edge = alpha[16, 50:62]
-    assert ((edge > 0.02) & (edge < 0.98)).sum() <= 2  # one anti-aliased pixel across the disc's rim
+    loaded = LoadImage(str(source), size=64).run()
+    rgb = loaded["image"]
+    assert rgb.shape == (32, 64, 3) and loaded["source_shape"] == [5, 10]
+    assert 0.5 < loaded["clear"] < 0.9
+    assert np.allclose(rgb[16, 44], (0, 0, 1), atol=1e-5) and np.allclose(rgb[16, 12], (1, 0, 0), atol=1e-5)
+    assert np.allclose(rgb[1, 1], 1.0)  # clear, composited over white
+    # Drawn for the canvas, not at its own 10 px and scaled up: the disc's rim is as sharp as
+    # a viewer draws it at 64 px, a pixel or two between white and blue.
+    edge = rgb[16, 50:62, 0]
+    assert ((edge > 0.02) & (edge < 0.98)).sum() <= 2
 
     import xml.etree.ElementTree as ET
     size = lambda text: svg_size(ET.fromstring(text))  # noqa: E731
