@@ -4,7 +4,7 @@
     python bench/objects.py --methods layered live sglive        # SGLIVE too
     python bench/objects.py --methods layered -- init_paths.structure_fraction=0.5
     python bench/objects.py --paths 64 128 256 --methods layered   # does a larger budget help?
-    python bench/objects.py --methods layered --data DIR          # a held-out set: DIR/*.png with .svg sources
+    python bench/objects.py --methods layered --data DIR          # a held-out set: DIR/*.svg (or PNG renders beside them)
     python bench/objects.py --methods layered live --seeds 0 1 2  # means over seeds (run folders <method>_<N>_s<seed>)
     python bench/objects.py --references coarse nested        # VeC against the input's segmentations too
 
@@ -47,9 +47,11 @@ FIGURES = ["mse", "svg_mse", "vec", "edit_iou", "select_iou", "select_precision"
            "background_repaints", "num_paths"]
 
 
-def vector_images(folder: Path) -> list[str]:
-    """The names of the PNG images in ``folder`` with their SVG source beside them."""
-    return sorted(p.stem for p in folder.glob("*.png") if p.with_suffix(".svg").is_file())
+def vector_images(folder: Path) -> dict[str, Path]:
+    """The vector images of ``folder``, by name: the input to run for each SVG source there,
+    the PNG of its name beside it (a render) or else the SVG itself."""
+    return {p.stem: p.with_suffix(".png") if p.with_suffix(".png").is_file() else p
+            for p in sorted(folder.glob("*.svg"))}
 
 
 def source_vec(svg_text: str, width: int, height: int, inside: float, touch: float,
@@ -87,8 +89,8 @@ def main() -> None:
     parser.add_argument("--every", nargs="*", default=[], metavar="KEY=VALUE",
                         help="config overrides for every method (polish.iterations=100)")
     parser.add_argument("--out", default="/tmp/layervec-objects", help="parent of the run folders")
-    parser.add_argument("--data", type=Path, default=REPO / "data", help="folder of PNG images with SVG sources beside them")
-    parser.add_argument("--images", nargs="*", default=None, help="default: every PNG of --data with an .svg beside it")
+    parser.add_argument("--data", type=Path, default=REPO / "data", help="folder of SVG sources (each run as it is, or as the PNG of its name beside it)")
+    parser.add_argument("--images", nargs="*", default=None, help="default: every SVG of --data")
     parser.add_argument("--methods", nargs="*", default=["layered", "live", "vtracer", "vtracer_compact"], choices=list(METHODS))
     parser.add_argument("--paths", nargs="*", type=int, default=[128])
     parser.add_argument("--size", type=int, default=256)
@@ -104,15 +106,15 @@ def main() -> None:
     if args.images:
         from pipeline_bench import split_images
 
-        asked, args.overrides = split_images(args.images, args.overrides, folder)
+        asked, args.overrides = split_images(args.images, args.overrides, folder, (".png", ".svg"))
         unsourced = [n for n in asked if n not in images]
-        images = asked
+        images = {n: images[n] for n in asked if n in images}
         if unsourced:
             print(f"error: no SVG source beside {', '.join(unsourced)} in {folder}: its true objects are unknown",
                   file=sys.stderr)
             sys.exit(2)
     if not images:
-        print(f"error: no PNG image with an SVG source beside it in {folder}", file=sys.stderr)
+        print(f"error: no SVG source in {folder} (an SVG, or a PNG with its SVG source beside it)", file=sys.stderr)
         sys.exit(2)
     results: dict[tuple, dict] = {}
     vec_against: dict[tuple, float] = {}  # (reference, method, paths, seed, name) -> VeC
@@ -121,7 +123,7 @@ def main() -> None:
         for paths in args.paths:
             for seed in args.seeds:
                 for name in images:
-                    overrides = [f"input={folder / (name + '.png')}", f"canvas.size={args.size}", f"num_paths={paths}",
+                    overrides = [f"input={images[name]}", f"canvas.size={args.size}", f"num_paths={paths}",
                                  "evaluation/segmenter=svg", f"seed={seed}", *METHODS[method], *args.every]
                     if method == "layered":
                         overrides += args.overrides
@@ -169,11 +171,11 @@ def main() -> None:
             for paths in args.paths:
                 print(f"| {method} | {paths} | " + " | ".join(show(against(reference, method, paths))
                                                              for reference in args.references) + " |")
-    from stages.load import decode, fit_canvas
+    from stages.load import LoadImage
 
     evaluation, truth, truth_misses = cfg.evaluation.metrics, [], []
-    for name in images:
-        height, width = fit_canvas(decode(folder / f"{name}.png"), args.size).shape[:2]
+    for name, path in images.items():
+        height, width = LoadImage(str(path), args.size).run()["image"].shape[:2]
         vec, misses = source_vec((folder / f"{name}.svg").read_text(encoding="utf-8"), width, height,
                                  evaluation.vec_inside, evaluation.vec_touch, evaluation.vec_min_share)
         truth.append(vec)

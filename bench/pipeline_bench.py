@@ -23,14 +23,16 @@ IMAGES = ["astronaut", "chelsea", "coffee", "robot", "butterfly", "icecream", "h
 STAGES = ["load", "simplify", "segment", "layer_masks", "init_paths", "structure", "color", "refit", "visual", "export"]
 
 
-def split_images(images: list[str], overrides: list[str], folder: Path = REPO / "data") -> tuple[list[str], list[str]]:
+def split_images(images: list[str], overrides: list[str], folder: Path = REPO / "data",
+                 suffixes: tuple[str, ...] = (".png",)) -> tuple[list[str], list[str]]:
     """(image names, config overrides) of a bench's command line. ``--images`` takes every
-    word after it, so a key=value there is an override; a name with no PNG in ``folder``
-    ends the bench with one line and status 2, before anything runs."""
+    word after it, so a key=value there is an override; a name with no file of ``suffixes``
+    in ``folder`` ends the bench with one line and status 2, before anything runs."""
     names = [n for n in images if "=" not in n]
-    missing = [n for n in names if not (folder / f"{n}.png").is_file()]
+    missing = [n for n in names if not any((folder / f"{n}{suffix}").is_file() for suffix in suffixes)]
     if missing:
-        print(f"error: no image {', '.join(missing)} in {folder} (names without .png)", file=sys.stderr)
+        print(f"error: no image {', '.join(missing)} in {folder} (names without {' or '.join(suffixes)})",
+              file=sys.stderr)
         sys.exit(2)
     return names, [*overrides, *(n for n in images if "=" in n)]
 
