@@ -103,10 +103,9 @@ def vectorize(image, num_paths: int = 128, canvas_size: int = 256, overrides: Se
               cache_dir=None) -> Result:
     """Vectorize ``image`` (a path to a raster or an SVG, a PIL image or an (H, W, 3|4)
     array) into ``num_paths`` paths on a canvas whose long side is ``canvas_size`` pixels;
-    ``overrides`` are the
-    command line's (``simplifier=l0``, ``visual.iterations=50``) and win over the keywords.
-    ``cache_dir``: the cache to use (default: the command line's). Raises ``UserError``
-    with a one-line reason for bad input or settings."""
+    ``overrides`` are the command line's (``simplifier=l0``, ``visual.iterations=50``) and
+    win over the keywords. ``cache_dir``: the cache to use (default: the command line's).
+    Raises ``UserError`` with a one-line reason for bad input or settings."""
     from layervec.app import execute
 
     if isinstance(overrides, str):
