@@ -138,7 +138,7 @@ def svg_size(root: ET.Element) -> tuple[float, float]:
         box = [float(v) for v in re.split(r"[\s,]+", root.get("viewBox", "").strip())]
     except ValueError:
         box = []
-    box_size = (box[2], box[3]) if len(box) == 4 and box[2] > 0 and box[3] > 0 else None
+    box_size = (box[2], box[3]) if len(box) == 4 and all(math.isfinite(v) and v > 0 for v in box[2:]) else None
     width, height = _svg_length(root.get("width")), _svg_length(root.get("height"))
     if width is None and height is None:
         return box_size or (DEFAULT_SVG_SIZE, DEFAULT_SVG_SIZE)

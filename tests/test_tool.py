@@ -277,7 +277,7 @@ def test_an_svg_input_is_drawn_at_the_canvas_size_and_written_at_its_own(tmp_pat
     assert size('<svg width="2in" height="72pt"/>') == (192, 96)
     assert size('<svg width="30mm" viewBox="0 0 4 2"/>') == pytest.approx((30 * 96 / 25.4, 15 * 96 / 25.4))
     assert size('<svg viewBox="0 0 36 36"/>') == (36, 36)
-    assert size('<svg width="50%"/>') == (100, 100)
+    assert size('<svg width="50%"/>') == size('<svg viewBox="0 0 inf 5"/>') == (100, 100)
 
     result = layervec.vectorize(source, num_paths=6, canvas_size=32, overrides=FAST, cache_dir=tmp_path / "cache")
     head = result.svg.split("<g", 1)[0]
