@@ -167,7 +167,7 @@ def _read_svg(path: Path, size: int | None) -> tuple[np.ndarray, tuple[int, int]
     if "viewBox" not in root.attrib:  # without one, a larger canvas would show the drawing at its own scale
         root.set("viewBox", f"0 0 {width:g} {height:g}")
     root.set("preserveAspectRatio", "none")  # the canvas' rounding may stretch it by under a pixel
-    rows, columns = canvas_shape(*own, size) if size is not None else own
+    rows, columns = canvas_shape(height, width, size) if size is not None else own  # the aspect unrounded
     factor = SVG_SUPERSAMPLE if size is not None and max(rows, columns) * SVG_SUPERSAMPLE <= MAX_CANVAS else 1
     try:
         rgba = rasterise(ET.tostring(root, encoding="unicode"), columns * factor, rows * factor)
