@@ -30,16 +30,23 @@ MAX_CPU_CANVAS = 1024
 log = logging.getLogger("layervec")
 
 
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".gif", ".tif", ".tiff", ".svg")
+RASTER_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".gif", ".tif", ".tiff")
+
+
+def image_suffixes() -> tuple[str, ...]:
+    """The suffixes of the files a batch takes: rasters, and the SVGs the load stage reads."""
+    from stages.load import SVG_SUFFIXES
+
+    return RASTER_SUFFIXES + SVG_SUFFIXES
 
 
 def inputs(paths) -> list[Path]:
     """The inputs among ``paths``, sorted: the files with an image suffix, less each SVG
     whose raster of the same name is among them too (it is that raster's source, its true
     objects, not a second input)."""
-    files = {Path(p) for p in paths if Path(p).is_file() and Path(p).suffix.lower() in IMAGE_SUFFIXES}
-    rasters = {p.with_suffix("") for p in files if p.suffix.lower() != ".svg"}
-    return sorted(p for p in files if p.suffix.lower() != ".svg" or p.with_suffix("") not in rasters)
+    files = {Path(p) for p in paths if Path(p).is_file() and Path(p).suffix.lower() in image_suffixes()}
+    rasters = {p.with_suffix("") for p in files if p.suffix.lower() in RASTER_SUFFIXES}
+    return sorted(p for p in files if p.suffix.lower() in RASTER_SUFFIXES or p.with_suffix("") not in rasters)
 
 
 def image_files(folder: Path) -> list[Path]:

@@ -25,7 +25,7 @@ def batch_inputs(value) -> list[Path] | None:
     """The image files that ``input`` names when it is a folder or a glob, sorted; None
     when it names one file (or nothing: the bundled sample). Raises ``UserError`` when a
     folder or glob holds no image."""
-    from layervec.app import IMAGE_SUFFIXES, image_files, inputs
+    from layervec.app import image_files, image_suffixes, inputs
 
     if value is None:
         return None
@@ -39,7 +39,7 @@ def batch_inputs(value) -> list[Path] | None:
         return None
     if not files:
         kind = "a directory" if path.is_dir() else "a pattern"
-        raise UserError(f"input {text!r} is {kind} that holds no image ({', '.join(IMAGE_SUFFIXES)})")
+        raise UserError(f"input {text!r} is {kind} that holds no image ({', '.join(image_suffixes())})")
     return sorted(p.absolute() for p in files)
 
 

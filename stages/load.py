@@ -1,6 +1,6 @@
 """Step 0: read the input and fit it to the canvas.
 
-The input is any raster PIL reads, or an SVG document (``.svg``), which resvg draws at
+The input is any raster PIL reads, or an SVG document (``.svg``, ``.svgz``), which resvg draws at
 twice the canvas size, fitted to it then as a raster is: an emoji's 36 px source gives a
 sharp 512 px canvas, not a 36 px raster scaled up.
 
@@ -11,6 +11,7 @@ Output artifact: ``image``, float32 (H, W, 3) RGB in [0, 1], long side ``size`` 
 from __future__ import annotations
 
 import contextlib
+import gzip
 import logging
 import math
 import re
@@ -30,7 +31,7 @@ log = logging.getLogger(__name__)
 MIN_SIDE = 8  # pixels; anything smaller has no structure to vectorize
 MAX_PIXELS = 100_000_000  # about 10000 x 10000; beyond that the header is likely absurd
 MAX_CANVAS = 4096
-SVG_SUFFIX = ".svg"
+SVG_SUFFIXES = (".svg", ".svgz")  # .svgz: gzip-compressed, as Inkscape saves it
 # An SVG is drawn at this many times the canvas, then fitted to it as a raster is (box
 # filter): its edges then cover pixels by their area. Drawn by resvg at the canvas size, the
 # structure drew 7 of the 12 vector images worse (none better).
@@ -81,7 +82,7 @@ def decode_with_alpha(path: str | Path, background=(1.0, 1.0, 1.0),
         raise UserError(f"input {str(path)!r} is a directory, not an image file")
     if path.stat().st_size == 0:
         raise UserError(f"input {str(path)!r} is an empty file")
-    if path.suffix.lower() == SVG_SUFFIX:
+    if path.suffix.lower() in SVG_SUFFIXES:
         pixels, own = _read_svg(path, size)
     else:
         pixels = _read_raster(path)
@@ -155,7 +156,13 @@ def _read_svg(path: Path, size: int | None) -> tuple[np.ndarray, tuple[int, int]
     in pixels."""
     from stages.objects import _local, rasterise
 
-    text = path.read_text(encoding="utf-8", errors="replace")
+    data = path.read_bytes()
+    if path.suffix.lower() == ".svgz":
+        try:
+            data = gzip.decompress(data)
+        except (OSError, EOFError) as error:
+            raise UserError(f"input {str(path)!r} is not a readable .svgz ({error})") from None
+    text = data.decode("utf-8", errors="replace")
     try:
         root = ET.fromstring(text)
     except ET.ParseError as error:

@@ -51,11 +51,15 @@ def _make(kind, tmp_path):
     if kind == "svg_other_xml":
         svg.write_text("<html><body/></html>")
         return [f"input={svg}"], "not an SVG document"
+    if kind == "svgz_not_gzip":
+        packed = tmp_path / "bad.svgz"
+        packed.write_text("<svg/>")
+        return [f"input={packed}"], "not a readable .svgz"
     raise AssertionError(kind)
 
 
 KINDS = ["missing", "directory", "text", "truncated", "empty", "tiny", "thin", "huge_header",
-         "svg_not_xml", "svg_other_xml"]
+         "svg_not_xml", "svg_other_xml", "svgz_not_gzip"]
 
 
 @pytest.fixture(scope="module")

@@ -3,6 +3,7 @@ tuning sweeps, and cache keys that follow the code."""
 from __future__ import annotations
 
 import csv
+import gzip
 import json
 import os
 import shutil
@@ -247,8 +248,10 @@ def test_batch_inputs_take_a_folder_or_a_glob_and_leave_a_file_alone(tmp_path, i
     # raster's source (its true objects).
     for name in ("a.svg", "c.svg"):
         (folder / name).write_text(SHAPES_SVG)
+    (folder / "b.svgz").write_bytes(gzip.compress(SHAPES_SVG.encode()))
     assert [p.name for p in batch_inputs(folder)] == ["a.jpg", "a.png", "b.png", "c.svg"]
     assert [p.name for p in batch_inputs(str(folder / "*.svg"))] == ["a.svg", "c.svg"]
+    assert [p.name for p in batch_inputs(str(folder / "b.svg*"))] == ["b.svgz"]
 
 
 # A red square and a blue disc on a clear canvas twice as wide as high, 10 x 5 px of its own.
@@ -278,6 +281,10 @@ def test_an_svg_input_is_drawn_at_the_canvas_size_and_written_at_its_own(tmp_pat
     assert size('<svg width="30mm" viewBox="0 0 4 2"/>') == pytest.approx((30 * 96 / 25.4, 15 * 96 / 25.4))
     assert size('<svg viewBox="0 0 36 36"/>') == (36, 36)
     assert size('<svg width="50%"/>') == size('<svg viewBox="0 0 inf 5"/>') == (100, 100)
+
+    packed = tmp_path / "shapes.svgz"  # gzip-compressed, as Inkscape saves it: the same pixels
+    packed.write_bytes(gzip.compress(SHAPES_SVG.encode()))
+    assert np.array_equal(LoadImage(str(packed), size=64).run()["image"], rgb)
 
     result = layervec.vectorize(source, num_paths=6, canvas_size=32, overrides=FAST, cache_dir=tmp_path / "cache")
     head = result.svg.split("<g", 1)[0]
