@@ -44,7 +44,8 @@ def inputs(paths) -> list[Path]:
     """The inputs among ``paths``, sorted: the files with an image suffix, less each SVG
     whose raster of the same name is among them too (it is that raster's source, its true
     objects, not a second input)."""
-    files = {Path(p) for p in paths if Path(p).is_file() and Path(p).suffix.lower() in image_suffixes()}
+    suffixes = image_suffixes()
+    files = {Path(p) for p in paths if Path(p).is_file() and Path(p).suffix.lower() in suffixes}
     rasters = {p.with_suffix("") for p in files if p.suffix.lower() in RASTER_SUFFIXES}
     return sorted(p for p in files if p.suffix.lower() in RASTER_SUFFIXES or p.with_suffix("") not in rasters)
 
