@@ -8,7 +8,7 @@ defaults:
   - _self_
   - preset: null          # a named set of the settings below: compact (the fewest paths for flat artwork); after _self_, so it wins
 
-input: null            # an image, a folder or a glob (a batch: one run folder each, summary.csv); null = the bundled sample (data/astronaut.png)
+input: null            # an image (a raster or an SVG), a folder or a glob (a batch: one run folder each, summary.csv); null = the bundled sample (data/astronaut.png)
 num_paths: 128         # N: the total path budget of the SVG
 canvas:
   size: 256            # long side in pixels; the other side follows the aspect ratio
