@@ -34,7 +34,7 @@ MAX_CANVAS = 4096
 SVG_SUFFIXES = (".svg", ".svgz")  # .svgz: gzip-compressed, as Inkscape saves it
 # An SVG is drawn at this many times the canvas, then fitted to it as a raster is (box
 # filter): its edges then cover pixels by their area. Drawn by resvg at the canvas size, the
-# structure drew 7 of the 12 vector images worse (none better).
+# structure drew 8 of the 12 vector images worse (none better).
 SVG_SUPERSAMPLE = 2
 # CSS pixels per unit, for an SVG's width and height; resvg's default size when it has neither.
 CSS_UNITS = {"": 1.0, "px": 1.0, "pt": 4 / 3, "pc": 16.0, "mm": 96 / 25.4, "cm": 96 / 2.54, "in": 96.0}
