@@ -132,14 +132,19 @@ def _svg_length(value: str | None) -> float | None:
     return number * CSS_UNITS[match[2]] if math.isfinite(number) and number > 0 else None
 
 
-def svg_size(root: ET.Element) -> tuple[float, float]:
-    """(width, height) in CSS pixels of a parsed SVG: its ``width`` and ``height``, the one
-    missing taken from the viewBox's aspect, both missing the viewBox's own size."""
+def _view_box_size(root: ET.Element) -> tuple[float, float] | None:
+    """(width, height) of a parsed SVG's viewBox; None without a usable one."""
     try:
         box = [float(v) for v in re.split(r"[\s,]+", root.get("viewBox", "").strip())]
     except ValueError:
-        box = []
-    box_size = (box[2], box[3]) if len(box) == 4 and all(math.isfinite(v) and v > 0 for v in box[2:]) else None
+        return None
+    return (box[2], box[3]) if len(box) == 4 and all(math.isfinite(v) and v > 0 for v in box[2:]) else None
+
+
+def svg_size(root: ET.Element) -> tuple[float, float]:
+    """(width, height) in CSS pixels of a parsed SVG: its ``width`` and ``height``, the one
+    missing taken from the viewBox's aspect, both missing the viewBox's own size."""
+    box_size = _view_box_size(root)
     width, height = _svg_length(root.get("width")), _svg_length(root.get("height"))
     if width is None and height is None:
         return box_size or (DEFAULT_SVG_SIZE, DEFAULT_SVG_SIZE)
@@ -171,9 +176,15 @@ def _read_svg(path: Path, size: int | None) -> tuple[np.ndarray, tuple[int, int]
         raise UserError(f"input {str(path)!r} is XML but not an SVG document (its root is <{root.tag}>)")
     width, height = svg_size(root)
     own = max(1, round(height)), max(1, round(width))
-    if "viewBox" not in root.attrib:  # without one, a larger canvas would show the drawing at its own scale
+    box = _view_box_size(root)
+    if box is None:  # without one, a larger canvas would show the drawing at its own scale
+        box = width, height
         root.set("viewBox", f"0 0 {width:g} {height:g}")
-    root.set("preserveAspectRatio", "none")  # the canvas' rounding may stretch it by under a pixel
+    if abs(box[0] * height / (box[1] * width) - 1.0) < 0.01:
+        # The viewBox fills the SVG's own frame: stretch it onto the canvas, whose rounding to
+        # whole pixels would otherwise leave a sub-pixel strip clear. A viewBox of another
+        # aspect keeps the document's own fit (letterboxed, by default), as a viewer shows it.
+        root.set("preserveAspectRatio", "none")
     rows, columns = canvas_shape(height, width, size) if size is not None else own  # the aspect unrounded
     factor = SVG_SUPERSAMPLE if size is not None and max(rows, columns) * SVG_SUPERSAMPLE <= MAX_CANVAS else 1
     try:

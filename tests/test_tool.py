@@ -282,6 +282,14 @@ def test_an_svg_input_is_drawn_at_the_canvas_size_and_written_at_its_own(tmp_pat
     assert size('<svg viewBox="0 0 36 36"/>') == (36, 36)
     assert size('<svg width="50%"/>') == size('<svg viewBox="0 0 inf 5"/>') == (100, 100)
 
+    # A viewBox of another aspect than its frame is letterboxed in it, as a viewer shows it.
+    framed = tmp_path / "framed.svg"
+    framed.write_text('<svg xmlns="http://www.w3.org/2000/svg" width="100" height="50" viewBox="0 0 10 10">'
+                      '<rect width="10" height="10" fill="#f00"/></svg>')
+    boxed = LoadImage(str(framed), size=64).run()
+    assert boxed["image"].shape == (32, 64, 3) and boxed["clear"] == 0.5
+    assert np.allclose(boxed["image"][16, 4], 1.0) and np.allclose(boxed["image"][16, 32], (1, 0, 0))
+
     packed = tmp_path / "shapes.svgz"  # gzip-compressed, as Inkscape saves it: the same pixels
     packed.write_bytes(gzip.compress(SHAPES_SVG.encode()))
     assert np.array_equal(LoadImage(str(packed), size=64).run()["image"], rgb)
