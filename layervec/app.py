@@ -35,7 +35,7 @@ RASTER_SUFFIXES = (".png", ".jpg", ".jpeg", ".webp", ".bmp", ".gif", ".tif", ".t
 
 def image_suffixes() -> tuple[str, ...]:
     """The suffixes of the files a batch takes: rasters, and the SVGs the load stage reads."""
-    from stages.load import SVG_SUFFIXES
+    from stages.objects import SVG_SUFFIXES
 
     return RASTER_SUFFIXES + SVG_SUFFIXES
 

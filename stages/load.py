@@ -11,7 +11,6 @@ Output artifact: ``image``, float32 (H, W, 3) RGB in [0, 1], long side ``size`` 
 from __future__ import annotations
 
 import contextlib
-import gzip
 import logging
 import math
 import re
@@ -25,13 +24,13 @@ from PIL import Image, ImageOps, UnidentifiedImageError
 from pipeline import Stage, UserError
 from pipeline.hashing import hash_array
 from stages.images import save_png
+from stages.objects import SVG_SUFFIXES, rasterise, read_svg
 
 log = logging.getLogger(__name__)
 
 MIN_SIDE = 8  # pixels; anything smaller has no structure to vectorize
 MAX_PIXELS = 100_000_000  # about 10000 x 10000; beyond that the header is likely absurd
 MAX_CANVAS = 4096
-SVG_SUFFIXES = (".svg", ".svgz")  # .svgz: gzip-compressed, as Inkscape saves it
 # An SVG is drawn at this many times the canvas, then fitted to it as a raster is (box
 # filter): its edges then cover pixels by their area. Drawn by resvg at the canvas size, the
 # structure drew 8 of the 12 vector images worse (none better).
@@ -159,21 +158,7 @@ def _read_svg(path: Path, size: int | None) -> tuple[np.ndarray, tuple[int, int]
     """Float64 RGBA (H, W, 4) in [0, 1] of an SVG file drawn by resvg with its long side
     ``SVG_SUPERSAMPLE`` x ``size`` px (its own size when None), and its own (height, width)
     in pixels."""
-    from stages.objects import _local, rasterise
-
-    data = path.read_bytes()
-    if path.suffix.lower() == ".svgz":
-        try:
-            data = gzip.decompress(data)
-        except (OSError, EOFError) as error:
-            raise UserError(f"input {str(path)!r} is not a readable .svgz ({error})") from None
-    text = data.decode("utf-8", errors="replace")
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as error:
-        raise UserError(f"input {str(path)!r} is not a readable SVG ({error})") from None
-    if _local(root.tag) != "svg":
-        raise UserError(f"input {str(path)!r} is XML but not an SVG document (its root is <{root.tag}>)")
+    root = read_svg(path)[1]
     width, height = svg_size(root)
     own = max(1, round(height)), max(1, round(width))
     box = _view_box_size(root)

@@ -13,6 +13,7 @@ objects cover), ``mask_level`` (zeros), ``canvas`` [W, H].
 from __future__ import annotations
 
 import copy
+import gzip
 import hashlib
 import io
 import logging
@@ -26,6 +27,7 @@ from stages.masks import pack
 
 log = logging.getLogger(__name__)
 
+SVG_SUFFIXES = (".svg", ".svgz")  # .svgz: gzip-compressed, as Inkscape saves it
 DRAWN = {"path", "rect", "circle", "ellipse", "line", "polyline", "polygon", "g", "use", "image", "text", "a", "switch"}
 MARK = "data-layervec-object"
 
@@ -47,8 +49,29 @@ def object_elements(root) -> list:
 
 
 def source_beside(image_path: str | Path) -> Path:
-    """The SVG source of an image: the file of the same name with the suffix ``.svg``."""
-    return Path(image_path).with_suffix(".svg")
+    """The SVG source of an image: the file of the same name with the suffix ``.svg``; an
+    SVG input is its own."""
+    path = Path(image_path)
+    return path if path.suffix.lower() in SVG_SUFFIXES else path.with_suffix(".svg")
+
+
+def read_svg(path: Path, what: str = "input") -> tuple[str, ET.Element]:
+    """The text of an SVG file (``.svgz``: gzip-compressed) and its parsed root. Raises
+    ``UserError`` naming ``what`` the file is for one that is no readable SVG document."""
+    data = path.read_bytes()
+    if path.suffix.lower() == ".svgz":
+        try:
+            data = gzip.decompress(data)
+        except (OSError, EOFError) as error:
+            raise UserError(f"{what} {str(path)!r} is not a readable .svgz ({error})") from None
+    text = data.decode("utf-8", errors="replace")
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as error:
+        raise UserError(f"{what} {str(path)!r} is not a readable SVG (not valid XML: {error})") from None
+    if _local(root.tag) != "svg":
+        raise UserError(f"{what} {str(path)!r} is XML but not an SVG document (its root is <{root.tag}>)")
+    return text, root
 
 
 def rasterise(svg_text: str, width: int | None = None, height: int | None = None) -> np.ndarray:
@@ -133,11 +156,7 @@ class SvgObjects(Stage):
             raise UserError(f"no SVG source at {str(path)!r}: pass evaluation.segmenter.source=PATH, or use "
                             "evaluation/segmenter=coarse for images without one")
         self.path = path
-        self.text = path.read_text(encoding="utf-8", errors="replace")
-        try:
-            ET.fromstring(self.text)
-        except ET.ParseError as error:
-            raise UserError(f"the SVG source {str(path)!r} is not valid XML ({error})") from None
+        self.text = read_svg(path, "the SVG source")[0]
 
     def fingerprint(self) -> str:
         return hashlib.sha256(self.text.encode("utf-8")).hexdigest()

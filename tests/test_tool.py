@@ -293,6 +293,8 @@ def test_an_svg_input_is_drawn_at_the_canvas_size_and_written_at_its_own(tmp_pat
     packed = tmp_path / "shapes.svgz"  # gzip-compressed, as Inkscape saves it: the same pixels
     packed.write_bytes(gzip.compress(SHAPES_SVG.encode()))
     assert np.array_equal(LoadImage(str(packed), size=64).run()["image"], rgb)
+    from stages.objects import SvgObjects
+    assert SvgObjects(image=str(packed)).text == SHAPES_SVG  # its own source of true objects
 
     result = layervec.vectorize(source, num_paths=6, canvas_size=32, overrides=FAST, cache_dir=tmp_path / "cache")
     head = result.svg.split("<g", 1)[0]
