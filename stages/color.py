@@ -7,6 +7,8 @@
 
 Output artifact: the scene (frozen structure paths), ``quantised`` (the k-means image,
 which Stage II reuses), ``structure.svg`` and ``upto`` (renders of the accumulated layers).
+``structure.svg`` is written as ``final.svg`` is (``svg``: the export stage's settings), so
+that the structure of a transparent emoji is transparent too and both have one size.
 """
 from __future__ import annotations
 
@@ -47,15 +49,17 @@ class ColourFit(Stage):
     def fit(self, scene: Scene, image: np.ndarray, quantised: np.ndarray, labels: np.ndarray, palette: np.ndarray) -> None:
         raise NotImplementedError
 
-    def __init__(self, k: int = 80, seed: int = 0):
+    def __init__(self, k: int = 80, seed: int = 0, svg: dict | None = None):
+        from stages.export import ExportSvg
+
         if k < 1:
             raise UserError(f"color.k must be >= 1, got {k!r}")
         self.k, self.seed = int(k), int(seed)
+        self.writer = ExportSvg(**(svg or {}))
 
     def run(self, scene: dict, image: dict) -> dict:
         from vector.raster import render_layers
         from vector.scene import Scene
-        from vector.svg import split_backdrop, to_svg
 
         picture = image["image"]
         scene = Scene.from_arrays(scene)
@@ -65,7 +69,8 @@ class ColourFit(Stage):
             self.fit(scene, picture, quantised, labels, palette)
         scene.freeze()
         upto = np.stack([r.numpy() for r in render_layers(scene)]).astype(np.float32)
-        return {**scene.to_arrays(), "quantised": quantised, "structure.svg": to_svg(*split_backdrop(scene)), "upto": upto}
+        arrays = scene.to_arrays()
+        return {**arrays, "quantised": quantised, "structure.svg": self.writer.write(scene, image)[0], "upto": upto}
 
     def report(self, artifact: dict, run_dir: Path) -> dict:
         (run_dir / "structure.svg").write_text(artifact["structure.svg"], encoding="utf-8")
@@ -87,8 +92,8 @@ class DominantColour(ColourFit):
     VERSION = 3
 
     def __init__(self, k: int = 80, seed: int = 0, min_visible: float = 0.25, plain_background: float | None = None,
-                 flat_min_visible: float | None = None):
-        super().__init__(k, seed)
+                 flat_min_visible: float | None = None, svg: dict | None = None):
+        super().__init__(k, seed, svg)
         for name, value in (("min_visible", min_visible), ("flat_min_visible", flat_min_visible)):
             if value is not None and not 0 <= value <= 1:
                 raise UserError(f"color.{name} must be in [0, 1], got {value!r}")
@@ -131,8 +136,8 @@ class MseColour(ColourFit):
 
     VERSION = 2
 
-    def __init__(self, iterations: int = 100, lr: float = 0.01, k: int = 80, seed: int = 0):
-        super().__init__(k, seed)
+    def __init__(self, iterations: int = 100, lr: float = 0.01, k: int = 80, seed: int = 0, svg: dict | None = None):
+        super().__init__(k, seed, svg)
         if iterations < 0 or lr <= 0:
             raise UserError("color.iterations must be >= 0 and color.lr > 0")
         self.iterations, self.lr = int(iterations), float(lr)

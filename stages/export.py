@@ -78,13 +78,12 @@ class ExportSvg(Stage):
     stays its viewBox, so a 4000 x 3000 photo optimised at 512 px gives a 4000 x 3000 SVG),
     or ``canvas``. ``transparent``: whether the SVG leaves its background undrawn, so that
     it shows over whatever it is placed on: ``auto`` where the input is (at least
-    ``CLEAR_SHARE`` of its pixels transparent), ``true``, ``false``. The background layer
+    ``stages.load.CLEAR_SHARE`` of its pixels transparent), ``true``, ``false``. The background layer
     is then left out when its colour is the one transparency was composited over (within
     ``SAME_BACKGROUND``); the render and the figures stay those over that colour."""
 
     VERSION = 4
     LIBRARIES = ("torch", "scikit-image")
-    CLEAR_SHARE = 0.01
     SAME_BACKGROUND = 0.1  # RGB distance
 
     def __init__(self, background=(1.0, 1.0, 1.0), fill_rule: str = "nonzero", size: str = "input",
@@ -98,23 +97,31 @@ class ExportSvg(Stage):
         self.background = tuple(float(c) for c in background)
         self.fill_rule, self.size, self.transparent = fill_rule, size, transparent
 
+    def write(self, scene, image: dict) -> tuple[str, tuple]:
+        """(the SVG text of ``scene``, the background RGB in [0, 1] its picture is drawn
+        over) for the input ``image`` (the load stage's artifact): at ``size``, with its
+        backdrop path as the background layer, left out where ``transparent`` says."""
+        from vector.svg import split_backdrop, to_svg
+
+        if self.size == "input" and "source_shape" in image:
+            height, width = (int(v) for v in image["source_shape"])
+            scene.display = (width, height)
+        scene, background = split_backdrop(scene, self.background, self.fill_rule)
+        from stages.load import CLEAR_SHARE
+
+        clear = self.transparent is True or (self.transparent == "auto" and image.get("clear", 0.0) >= CLEAR_SHARE)
+        if clear and np.linalg.norm(np.subtract(background, self.background)) <= self.SAME_BACKGROUND:
+            return to_svg(scene, None, self.fill_rule), self.background
+        return to_svg(scene, background, self.fill_rule), background
+
     def run(self, scene: dict, image: dict) -> dict:
         import torch
 
         from vector.raster import render_layers, render_scene
         from vector.scene import Scene
-        from vector.svg import from_svg, split_backdrop, to_svg
+        from vector.svg import from_svg
 
-        scene = Scene.from_arrays(scene)
-        if self.size == "input" and "source_shape" in image:
-            height, width = (int(v) for v in image["source_shape"])
-            scene.display = (width, height)
-        scene, background = split_backdrop(scene, self.background, self.fill_rule)
-        clear = self.transparent is True or (self.transparent == "auto" and image.get("clear", 0.0) >= self.CLEAR_SHARE)
-        if clear and np.linalg.norm(np.subtract(background, self.background)) <= self.SAME_BACKGROUND:
-            written, background = to_svg(scene, None, self.fill_rule), self.background
-        else:
-            written = to_svg(scene, background, self.fill_rule)
+        written, background = self.write(Scene.from_arrays(scene), image)
         back, _, _ = from_svg(written)
         with torch.no_grad():
             final = render_scene(back, background, self.fill_rule).numpy()

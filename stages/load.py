@@ -38,6 +38,9 @@ SVG_SUPERSAMPLE = 2
 # CSS pixels per unit, for an SVG's width and height; resvg's default size when it has neither.
 CSS_UNITS = {"": 1.0, "px": 1.0, "pt": 4 / 3, "pc": 16.0, "mm": 96 / 25.4, "cm": 96 / 2.54, "in": 96.0}
 DEFAULT_SVG_SIZE = 100.0
+# An input with at least this share of clear pixels (alpha under a half) is transparent:
+# transparency shapes its picture, and its SVG leaves the background undrawn.
+CLEAR_SHARE = 0.01
 
 
 def _parse_colour(value) -> np.ndarray:
@@ -182,10 +185,10 @@ def _read_svg(path: Path, size: int | None) -> tuple[np.ndarray, tuple[int, int]
 def hidden_by_background(rgba: np.ndarray, background: np.ndarray, tolerance: float = 0.1) -> bool:
     """Whether compositing ``rgba`` (H, W, 4) in [0, 1] over ``background`` (RGB in [0, 1])
     hides its picture: transparency shapes it (at least 1 % of the pixels opaque, at least
-    1 % clear) and 95 % of the opaque ones lie within ``tolerance`` (RGB distance) of the
+    ``CLEAR_SHARE`` clear) and 95 % of the opaque ones lie within ``tolerance`` (RGB distance) of the
     background, as a white icon on a transparent canvas does over white."""
     opaque = rgba[..., 3] >= 0.5
-    if not 0.01 <= float(opaque.mean()) <= 0.99:
+    if not 0.01 <= float(opaque.mean()) <= 1.0 - CLEAR_SHARE:
         return False
     distance = np.linalg.norm(rgba[..., :3][opaque] - background, axis=-1)
     return float(np.mean(distance <= tolerance)) >= 0.95

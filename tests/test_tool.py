@@ -300,6 +300,8 @@ def test_an_svg_input_is_drawn_at_the_canvas_size_and_written_at_its_own(tmp_pat
     head = result.svg.split("<g", 1)[0]
     assert 'width="10" height="5"' in head and 'viewBox="0 0 32 16"' in head
     assert "<rect" not in head  # its clear canvas stays clear
+    structure_head = result.files["structure.svg"].decode().split("<g", 1)[0]
+    assert 'width="10" height="5"' in structure_head and "<rect" not in structure_head
     assert result.metrics["mse"] < 0.01
     # Its own objects are the true ones: the .svg beside an input is the input itself.
     judged = layervec.vectorize(source, num_paths=6, canvas_size=32, overrides=[*FAST, "evaluation/segmenter=svg"],
@@ -345,6 +347,12 @@ def test_a_transparent_input_gives_an_svg_whose_background_is_left_undrawn(tmp_p
     opaque = layervec.vectorize(composited, **settings)
     assert "<rect" not in clear.svg and 'id="background"' not in clear.svg
     assert "<rect" in kept.svg and "<rect" in opaque.svg
+    # The structure stage's SVG follows the same rule, at the same size.
+    structure = {name: result.files["structure.svg"].decode() for name, result in
+                 (("clear", clear), ("kept", kept), ("opaque", opaque))}
+    assert "<rect" not in structure["clear"] and "<rect" in structure["kept"] and "<rect" in structure["opaque"]
+    heads = [svg.split("<g", 1)[0] for svg in (clear.svg, structure["clear"])]
+    assert heads[0].split("<svg", 1)[1].split(">")[0] == heads[1].split("<svg", 1)[1].split(">")[0]
     paths = lambda svg: [line for line in svg.splitlines() if "<path" in line]  # noqa: E731
     assert paths(clear.svg) == paths(kept.svg) == paths(opaque.svg) and paths(clear.svg)
     assert clear.metrics["mse"] == kept.metrics["mse"] == opaque.metrics["mse"]

@@ -4,3 +4,8 @@ iterations: 100
 lr: 0.01
 k: 80
 seed: ${seed}
+svg:                # structure.svg is written as final.svg is
+  background: ${canvas.background}
+  fill_rule: ${export.fill_rule}
+  size: ${export.size}
+  transparent: ${export.transparent}
