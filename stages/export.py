@@ -8,6 +8,7 @@ accumulated layers, and the figures.
 """
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -31,11 +32,85 @@ def image_metrics(result: np.ndarray, target: np.ndarray) -> dict[str, float]:
     return {"mse": round(mse, 6), "psnr": round(psnr, 3) if math.isfinite(psnr) else 99.0, "ssim": round(ssim, 4)}
 
 
-def layers_page(paths_upto: list[int]) -> str:
+def run_lengths(values: np.ndarray) -> list[int]:
+    """``values`` (any shape, integers) flattened row by row as [value, count, value, count, ...]."""
+    flat = np.asarray(values).ravel()
+    if not flat.size:
+        return []
+    starts = np.flatnonzero(np.r_[True, flat[1:] != flat[:-1]])
+    counts = np.diff(np.r_[starts, flat.size])
+    return np.stack([flat[starts], counts], 1).ravel().tolist()
+
+
+def layers_page(paths_upto: list[int], svg: str | None = None, objects: dict | None = None) -> str:
     """A self-contained page (no network; only the PNGs beside it) with the input, the final
-    render and a slider that adds the layers one by one, with the path count at each step."""
+    render and a slider that adds the layers one by one, with the path count at each step.
+
+    With ``svg`` (the final SVG's text) and ``objects`` (``labels``: (H, W) int, each
+    canvas pixel's object or -1, and ``paths``: each object's path ids, as
+    ``vector.edit.object_map`` finds them), the page also shows the SVG itself: a click
+    recolours the object under the pointer, as ``edit.py recolor --at`` would select it."""
     frames = [f"layers/upto_{j}.png" for j in range(len(paths_upto))]
     last = len(frames) - 1
+    picker = ""
+    if svg is not None and objects is not None:
+        height, width = objects["labels"].shape
+        inline = svg.split("?>", 1)[1] if svg.startswith("<?xml") else svg
+        picker = f"""<h2>Objects</h2>
+<p>Click a shape: the paths of its object (what <code>edit.py select --at</code> gives there) turn by the hue below.
+A click where no path is drawn puts every colour back.</p>
+<figure><div id="drawing">{inline}</div>
+<figcaption><input id="hue" type="range" min="0" max="359" step="1" value="180" aria-label="hue"><br>
+<span id="picked">no object picked</span></figcaption></figure>
+<script>
+const canvas = [{width}, {height}];
+const runs = {json.dumps(run_lengths(objects["labels"]))};
+const objects = {json.dumps(objects["paths"])};
+const labels = new Int32Array(canvas[0] * canvas[1]);
+for (let i = 0, at = 0; i < runs.length; i += 2) {{ labels.fill(runs[i], at, at + runs[i + 1]); at += runs[i + 1]; }}
+const drawing = document.querySelector("#drawing svg");
+// Sized by the canvas, so that a pointer's place maps onto the canvas pixels exactly.
+drawing.style.width = "320px"; drawing.style.height = (320 * canvas[1] / canvas[0]) + "px";
+drawing.style.outline = "1px solid #ccc";
+let picked = -1;
+const original = new Map();
+function rotated(hex, degrees) {{
+  const c = [1, 3, 5].map(i => parseInt(hex.slice(i, i + 2), 16) / 255);
+  const max = Math.max(...c), min = Math.min(...c), l = (max + min) / 2, d = max - min;
+  let h = 0, s = 0;
+  if (d > 0) {{
+    s = d / (1 - Math.abs(2 * l - 1));
+    h = max === c[0] ? ((c[1] - c[2]) / d + 6) % 6 : max === c[1] ? (c[2] - c[0]) / d + 2 : (c[0] - c[1]) / d + 4;
+  }}
+  h = (h * 60 + degrees) % 360;
+  const k = n => (n + h / 30) % 12, a = s * Math.min(l, 1 - l);
+  const f = n => l - a * Math.max(-1, Math.min(k(n) - 3, 9 - k(n), 1));
+  return "#" + [0, 8, 4].map(n => Math.round(f(n) * 255).toString(16).padStart(2, "0")).join("");
+}}
+function paint() {{
+  for (const [element, fill] of original) element.setAttribute("fill", fill);
+  original.clear();
+  if (picked < 0) return;
+  const degrees = Number(document.getElementById("hue").value);
+  for (const id of objects[picked]) {{
+    const element = document.getElementById(id);
+    if (!element) continue;
+    original.set(element, element.getAttribute("fill"));
+    element.setAttribute("fill", rotated(element.getAttribute("fill"), degrees));
+  }}
+}}
+drawing.addEventListener("click", event => {{
+  const box = drawing.getBoundingClientRect();
+  const column = Math.min(canvas[0] - 1, Math.floor((event.clientX - box.left) / box.width * canvas[0]));
+  const row = Math.min(canvas[1] - 1, Math.floor((event.clientY - box.top) / box.height * canvas[1]));
+  picked = labels[row * canvas[0] + column];
+  document.getElementById("picked").textContent =
+    picked < 0 ? "no object picked" : "object of " + objects[picked].length + " paths at (" + column + ", " + row + ")";
+  paint();
+}});
+document.getElementById("hue").addEventListener("input", paint);
+</script>
+"""
     return f"""<!DOCTYPE html>
 <html lang="en">
 <head>
@@ -68,7 +143,7 @@ function show() {{
 slider.addEventListener("input", show);
 show();
 </script>
-</body>
+{picker}</body>
 </html>
 """
 
@@ -126,11 +201,17 @@ class ExportSvg(Stage):
         with torch.no_grad():
             final = render_scene(back, background, self.fill_rule).numpy()
             upto = np.stack([r.numpy() for r in render_layers(back, background, self.fill_rule)] or [final])
+        from vector.edit import object_map
+        from vector.raster import scene_masks
+
+        labels, objects = object_map(back, scene_masks(back, self.fill_rule))
         roles = [p.role for p in back.paths]
         # A plain image is its background alone: one frame, of no path.
         counts = [sum(p.layer <= layer for p in back.paths) for layer in back.layers()] or [0]
         return {
             "paths_upto": counts,
+            "object_labels": labels.astype(np.int16 if len(objects) < 2 ** 15 else np.int32),
+            "object_paths": [[f"path-{back.paths[k].id}" for k in chosen] for chosen in objects],
             "final.svg": written,
             "final": final.astype(np.float32),
             "upto": upto.astype(np.float32),
@@ -145,5 +226,7 @@ class ExportSvg(Stage):
         save_png(artifact["final"], run_dir / "final.png")
         for index, render in enumerate(artifact["upto"]):
             save_png(render, run_dir / "layers" / f"upto_{index}.png")
-        (run_dir / "layers.html").write_text(layers_page(artifact["paths_upto"]), encoding="utf-8")
+        objects = {"labels": artifact["object_labels"], "paths": artifact["object_paths"]}
+        (run_dir / "layers.html").write_text(layers_page(artifact["paths_upto"], artifact["final.svg"], objects),
+                                             encoding="utf-8")
         return {key: artifact[key] for key in ("mse", "psnr", "ssim", "num_paths", "num_layers", "num_structure_paths")}

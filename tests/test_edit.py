@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import html.parser
+import re
 import shutil
 import subprocess
 import sys
@@ -12,7 +13,7 @@ import torch
 
 from conftest import FAST, REPO, run_pipeline
 from shapes import disc, square
-from vector.edit import (first_layers, first_paths, object_at, oklch_to_srgb, path_at, recolour, same_fill, shift_colour,
+from vector.edit import (first_layers, first_paths, object_at, object_map, oklch_to_srgb, path_at, recolour, same_fill, shift_colour,
                          select_object, srgb_to_oklch)
 from vector.raster import render_layers, render_scene, scene_masks
 from vector.scene import Scene
@@ -45,6 +46,23 @@ def test_select_returns_exactly_the_object():
     assert object_at(scene, 26.5, 26.5, masks=masks) == [6] and object_at(scene, 6.5, 25.5, masks=masks) == [1, 3, 4]
     with pytest.raises(ValueError, match="outside"):
         path_at(scene, 70, 5, masks)
+
+
+@pytest.mark.parametrize("build", ["object_scene", "face_scene", "no_structure"])
+def test_the_object_map_is_object_at_at_every_pixel(build):
+    scene = object_scene() if build == "object_scene" else face_scene()
+    if build == "no_structure":  # another tool's SVG: every path a detail, and no background path
+        scene = scene.select(lambda path: path is not scene.paths[0])
+        for path in scene.paths:
+            path.role = "visual"
+    masks = scene_masks(scene)
+    labels, objects = object_map(scene, masks)
+    assert labels.shape == (64, 64) and len(set(map(tuple, objects))) == len(objects)
+    assert (labels < 0).any() == (build == "no_structure")
+    for row in range(64):
+        for column in range(64):
+            found = object_at(scene, column + 0.5, row + 0.5, masks=masks)
+            assert (objects[labels[row, column]] if labels[row, column] >= 0 else []) == found
 
 
 def face_scene() -> Scene:
@@ -240,10 +258,48 @@ def test_layers_page_is_valid_and_references_only_files_beside_it(run_folder):
     checker = _Checker()
     checker.feed(page)
     assert not checker.stack and {"html", "head", "body", "script", "input", "img"} <= checker.tags
-    assert "http" not in page.replace('lang="en"', "")
+    # Namespace names (xmlns="http://www.w3.org/2000/svg") are names, never fetched.
+    assert "http" not in re.sub(r'xmlns(:\w+)?="[^"]*"', "", page)
     frames = eval(page.split("const frames = ")[1].split(";")[0])  # a JS array literal of strings
     for source in checker.sources + frames:
         assert not source.startswith(("/", "http")) and (run_folder / source).is_file()
+
+
+def test_layers_page_click_recolours_exactly_the_object_under_the_pointer(run_folder):
+    playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+    browser_path = shutil.which("chromium") or shutil.which("chromium-browser")
+    if browser_path is None:
+        pytest.skip("no chromium on this machine")
+    scene, _, _ = from_svg((run_folder / "final.svg").read_text())
+    masks = scene_masks(scene)
+    structure = [k for k, path in enumerate(scene.paths) if path.role == "structure"]
+    anchor = structure[-1]  # the front-most structure path: click where it shows
+    shown = masks[anchor] & ~np.any(masks[anchor + 1:], axis=0)
+    row, column = np.argwhere(shown)[len(np.argwhere(shown)) // 2]
+    expected = {f"path-{scene.paths[k].id}" for k in object_at(scene, column + 0.5, row + 0.5, masks=masks)}
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=browser_path, args=["--no-sandbox"])
+        page = browser.new_page()
+        page.goto((run_folder / "layers.html").as_uri())
+        fills = "Object.fromEntries([...document.querySelectorAll('#drawing path')].map(e => [e.id, e.getAttribute('fill')]))"
+        before = page.evaluate(fills)
+        drawing = page.locator("#drawing svg")
+        box = drawing.bounding_box()
+        drawing.click(position={"x": (column + 0.5) / scene.width * box["width"],
+                                "y": (row + 0.5) / scene.height * box["height"]})
+        after = page.evaluate(fills)
+        changed = {name for name in before if before[name] != after[name]}
+        assert changed == expected
+        assert page.locator("#picked").inner_text().startswith(f"object of {len(expected)} paths")
+        page.locator("#hue").fill("0")  # a hue turn of nothing gives the colours back
+        assert page.evaluate(fills) == before
+        page.locator("#hue").fill("120")
+        assert {name for name, fill in page.evaluate(fills).items() if fill != before[name]} == expected
+        row, column = np.argwhere(~masks.any(0))[0]  # the background layer alone: every colour back
+        drawing.click(position={"x": (column + 0.5) / scene.width * box["width"],
+                                "y": (row + 0.5) / scene.height * box["height"]})
+        assert page.evaluate(fills) == before and page.locator("#picked").inner_text() == "no object picked"
+        browser.close()
 
 
 def test_layers_page_slider_in_a_headless_browser(run_folder):

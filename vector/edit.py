@@ -44,14 +44,57 @@ def object_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None,
     path covers the point."""
     masks = scene_masks(scene) if masks is None else masks
     front = path_at(scene, x, y, masks=masks, role=None)
+    anchor = path_at(scene, x, y, masks=masks)
+    return _shown_object(front, anchor, lambda index: select_object(scene, index, inside, masks, nested))
+
+
+def _shown_object(front: int, anchor: int, select) -> list[int]:
+    """The rule of ``object_at`` for a pixel whose front-most path is ``front`` and
+    front-most structure path ``anchor`` (-1: none); ``select(index)`` gives the object
+    anchored at a path."""
     if front < 0:
         return []
-    anchor = path_at(scene, x, y, masks=masks)
     if anchor >= 0:
-        chosen = select_object(scene, anchor, inside, masks, nested)
+        chosen = select(anchor)
         if front in chosen:
             return chosen
-    return select_object(scene, front, inside, masks, nested)
+    return select(front)
+
+
+def object_map(scene: Scene, masks: np.ndarray | None = None, inside: float = INSIDE) -> tuple[np.ndarray, list[list[int]]]:
+    """What ``object_at`` gives at every pixel at once: (labels (H, W) int32, the index of
+    the pixel's object in ``objects`` or -1 where no path covers it; ``objects``, each a
+    list of path indices, back to front). Each object is selected once, however many
+    pixels show it."""
+    masks = scene_masks(scene) if masks is None else masks
+    height, width = masks.shape[1:] if len(masks) else (scene.height, scene.width)
+    labels = np.full((height, width), -1, np.int32)
+    if not len(masks):
+        return labels, []
+
+    def front_most(which: np.ndarray) -> np.ndarray:
+        """The front-most path among ``which`` (boolean (P,)) at each pixel, -1 where none."""
+        index = np.flatnonzero(which)
+        if not len(index):
+            return np.full((height, width), -1)
+        covered = masks[index]
+        return np.where(covered.any(0), index[len(index) - 1 - np.argmax(covered[::-1], axis=0)], -1)
+
+    front = front_most(np.ones(len(scene), bool))
+    anchor = front_most(np.array([path.role == "structure" for path in scene.paths]))
+    selected: dict[int, list[int]] = {}
+
+    def select(index: int) -> list[int]:
+        if index not in selected:
+            selected[index] = select_object(scene, index, inside, masks)
+        return selected[index]
+
+    objects: dict[tuple, int] = {}
+    pairs, where = np.unique(np.stack([front.ravel(), anchor.ravel()], 1), axis=0, return_inverse=True)
+    ids = np.array([objects.setdefault(tuple(chosen), len(objects)) if (chosen := _shown_object(int(f), int(a), select)) else -1
+                    for f, a in pairs], np.int32)
+    labels[:] = ids[where.reshape(-1)].reshape(height, width)
+    return labels, [list(chosen) for chosen in objects]
 
 
 def select_object(scene: Scene, anchor: int, inside: float = INSIDE, masks: np.ndarray | None = None,
