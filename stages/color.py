@@ -43,6 +43,34 @@ def quantise(image: np.ndarray, k: int, seed: int, iterations: int = 20) -> tupl
     return labels.reshape(image.shape[:2]), palette
 
 
+def fit_fills(scene: Scene, image: np.ndarray, iterations: int, lr: float) -> None:
+    """Fit the RGB fills of ``scene``'s paths (shapes fixed, alpha kept) to ``image``
+    ((H, W, 3) in [0, 1]) by MSE: ``iterations`` Adam steps of size ``lr``, from the fills
+    the paths have; the fills are set in place."""
+    import torch
+    from torch.nn.functional import mse_loss
+
+    from vector.optim import Adam
+    from vector.raster import composite, scene_coverage
+
+    target = torch.as_tensor(image)
+    with torch.no_grad():
+        cov = scene_coverage(scene)
+    rgb = torch.stack([p.fill[:3] for p in scene.paths]).clone().requires_grad_()
+    alpha = torch.stack([p.fill[3:] for p in scene.paths])
+    optimizer = Adam([rgb], lr=lr, betas=(0.9, 0.9), eps=1e-6)
+    white = torch.ones(3)
+    for _ in tqdm(range(iterations), desc="colour", leave=False, disable=None):
+        optimizer.zero_grad()
+        loss = mse_loss(composite(cov, torch.cat([rgb, alpha], 1), white), target)
+        loss.backward()
+        optimizer.step()
+        with torch.no_grad():
+            rgb.clamp_(0.0, 1.0)
+    for path, colour in zip(scene.paths, rgb.detach()):
+        path.fill = torch.cat([colour, path.fill[3:]])
+
+
 class ColourFit(Stage):
     LIBRARIES = ("torch", "numpy", "opencv-contrib-python-headless")
 
@@ -87,13 +115,21 @@ class DominantColour(ColourFit):
     colour even when it is little: a sheep's silhouette shows only its black outline, 22 %
     of it, around the wool and face in front. ``plain_background`` (an RGB tolerance, null = off):
     the full-canvas background path takes the colour of the image's plain background
-    (``stages.images.plain_background``) when it has one."""
+    (``stages.images.plain_background``) when it has one. ``mse_iterations_photo``: on a
+    photo (not flat artwork) the dominant colours are then fitted to the input by MSE for
+    this many Adam steps of ``mse_lr`` (``color=mse``'s fit; 0 = the dominant colours alone,
+    the paper): a photo's structure mask spans shading and texture, and its most frequent
+    colour is one of them, where the structure alone should draw their mean."""
 
     VERSION = 3
 
     def __init__(self, k: int = 80, seed: int = 0, min_visible: float = 0.25, plain_background: float | None = None,
-                 flat_min_visible: float | None = None, svg: dict | None = None):
+                 flat_min_visible: float | None = None, mse_iterations_photo: int = 0, mse_lr: float = 0.01,
+                 svg: dict | None = None):
         super().__init__(k, seed, svg)
+        if mse_iterations_photo < 0 or mse_lr <= 0:
+            raise UserError("color.mse_iterations_photo must be >= 0 and color.mse_lr > 0")
+        self.mse_iterations_photo, self.mse_lr = int(mse_iterations_photo), float(mse_lr)
         for name, value in (("min_visible", min_visible), ("flat_min_visible", flat_min_visible)):
             if value is not None and not 0 <= value <= 1:
                 raise UserError(f"color.{name} must be in [0, 1], got {value!r}")
@@ -107,7 +143,7 @@ class DominantColour(ColourFit):
         from vector.raster import scene_masks
 
         drawn = scene_masks(scene)
-        from stages.segment import flat_or
+        from stages.segment import flat_or, is_flat
 
         min_visible = flat_or(image, self.min_visible, self.flat_min_visible)
         plain = np.zeros(drawn.shape[1:], bool)
@@ -129,6 +165,8 @@ class DominantColour(ColourFit):
                 colour = image.reshape(-1, 3).mean(0)
             scene.paths[k].fill = torch.tensor([*colour, 1.0], dtype=torch.float32)
             covered_in_front |= drawn[k]
+        if self.mse_iterations_photo and not is_flat(image):
+            fit_fills(scene, image, self.mse_iterations_photo, self.mse_lr)
 
 
 class MseColour(ColourFit):
@@ -143,26 +181,4 @@ class MseColour(ColourFit):
         self.iterations, self.lr = int(iterations), float(lr)
 
     def fit(self, scene, image, quantised, labels, palette):
-        import torch
-
-        from torch.nn.functional import mse_loss
-
-        from vector.optim import Adam
-        from vector.raster import composite, scene_coverage
-
-        target = torch.as_tensor(image)
-        with torch.no_grad():
-            cov = scene_coverage(scene)
-        rgb = torch.stack([p.fill[:3] for p in scene.paths]).clone().requires_grad_()
-        alpha = torch.stack([p.fill[3:] for p in scene.paths])
-        optimizer = Adam([rgb], lr=self.lr, betas=(0.9, 0.9), eps=1e-6)
-        white = torch.ones(3)
-        for _ in tqdm(range(self.iterations), desc="colour", leave=False, disable=None):
-            optimizer.zero_grad()
-            loss = mse_loss(composite(cov, torch.cat([rgb, alpha], 1), white), target)
-            loss.backward()
-            optimizer.step()
-            with torch.no_grad():
-                rgb.clamp_(0.0, 1.0)
-        for path, colour in zip(scene.paths, rgb.detach()):
-            path.fill = torch.cat([colour, path.fill[3:]])
+        fit_fills(scene, image, self.iterations, self.lr)

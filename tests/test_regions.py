@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from stages.color import DominantColour
+from stages.color import DominantColour, quantise
 from stages.images import plain_background
 from stages.layer_masks import LayerMasks
 from stages.masks import pack
@@ -298,6 +298,36 @@ def test_on_flat_artwork_an_outline_shows_its_silhouette_colour():
     assert torch.allclose(silhouette(image), torch.ones(3))      # 0.25: all its pixels, mostly wool
     grain = np.random.default_rng(0).normal(0, 0.02, image.shape).astype(np.float32)
     assert torch.allclose(silhouette(np.clip(image + grain, 0, 1), flat_min_visible=0.1), torch.ones(3))
+
+
+def test_on_a_photo_the_dominant_colours_are_fitted_by_mse():
+    """A square shaded from dark to light red, most of its pixels dark: its dominant colour
+    is the dark one. On a photo (grain) the fill is then fitted to the square's mean; flat
+    artwork keeps the dominant colour."""
+    from vector.raster import render_scene
+
+    shade = np.where(np.arange(40) < 28, 0.3, 0.9).astype(np.float32)[None, :]
+    image = np.ones((64, 64, 3), np.float32)
+    image[12:52, 12:52] = 0.1
+    image[12:52, 12:52, 0] = shade
+    scene = Scene(64, 64)
+    scene.append(polygon_to_points([[-1, -1], [65, -1], [65, 65], [-1, 65]]), [0, 0, 0, 1], layer=0)
+    scene.append(polygon_to_points([[12, 12], [52, 12], [52, 52], [12, 52]]), [0, 0, 0, 1], layer=1)
+
+    def fitted(picture, **settings):
+        labels, palette = quantise(picture, 3, 0)
+        DominantColour(**settings).fit(scene, picture, palette[labels], labels, palette)
+        with torch.no_grad():
+            error = float(((render_scene(scene).numpy() - picture) ** 2).mean())
+        return scene.paths[1].fill[:3].clone(), error
+
+    grain = np.clip(image + np.random.default_rng(0).normal(0, 0.02, image.shape), 0, 1).astype(np.float32)
+    dominant, dominant_error = fitted(grain)
+    mean, mean_error = fitted(grain, mse_iterations_photo=100, mse_lr=0.02)
+    assert abs(float(dominant[0]) - 0.3) < 0.05
+    assert abs(float(mean[0]) - float(grain[12:52, 12:52, 0].mean())) < 0.03 and mean_error < 0.8 * dominant_error
+    flat, _ = fitted(image, mse_iterations_photo=100, mse_lr=0.02)
+    assert abs(float(flat[0]) - 0.3) < 1e-3
 
 
 def test_a_level_that_is_not_flat_is_segmented_by_felzenszwalb():
