@@ -97,8 +97,8 @@ class ColourFit(Stage):
             self.fit(scene, picture, quantised, labels, palette)
         scene.freeze()
         upto = np.stack([r.numpy() for r in render_layers(scene)]).astype(np.float32)
-        arrays = scene.to_arrays()
-        return {**arrays, "quantised": quantised, "structure.svg": self.writer.write(scene, image)[0], "upto": upto}
+        return {**scene.to_arrays(), "quantised": quantised, "structure.svg": self.writer.write(scene, image)[0],
+                "upto": upto}
 
     def report(self, artifact: dict, run_dir: Path) -> dict:
         (run_dir / "structure.svg").write_text(artifact["structure.svg"], encoding="utf-8")

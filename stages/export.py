@@ -176,14 +176,13 @@ class ExportSvg(Stage):
         """(the SVG text of ``scene``, the background RGB in [0, 1] its picture is drawn
         over) for the input ``image`` (the load stage's artifact): at ``size``, with its
         backdrop path as the background layer, left out where ``transparent`` says."""
+        from stages.load import CLEAR_SHARE
         from vector.svg import split_backdrop, to_svg
 
         if self.size == "input" and "source_shape" in image:
             height, width = (int(v) for v in image["source_shape"])
             scene.display = (width, height)
         scene, background = split_backdrop(scene, self.background, self.fill_rule)
-        from stages.load import CLEAR_SHARE
-
         clear = self.transparent is True or (self.transparent == "auto" and image.get("clear", 0.0) >= CLEAR_SHARE)
         if clear and np.linalg.norm(np.subtract(background, self.background)) <= self.SAME_BACKGROUND:
             return to_svg(scene, None, self.fill_rule), self.background
@@ -192,7 +191,8 @@ class ExportSvg(Stage):
     def run(self, scene: dict, image: dict) -> dict:
         import torch
 
-        from vector.raster import render_layers, render_scene
+        from vector.edit import object_map
+        from vector.raster import render_layers, render_scene, scene_masks
         from vector.scene import Scene
         from vector.svg import from_svg
 
@@ -201,9 +201,6 @@ class ExportSvg(Stage):
         with torch.no_grad():
             final = render_scene(back, background, self.fill_rule).numpy()
             upto = np.stack([r.numpy() for r in render_layers(back, background, self.fill_rule)] or [final])
-        from vector.edit import object_map
-        from vector.raster import scene_masks
-
         labels, objects = object_map(back, scene_masks(back, self.fill_rule))
         roles = [p.role for p in back.paths]
         # A plain image is its background alone: one frame, of no path.
