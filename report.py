@@ -9,7 +9,8 @@ Writes into ``DIR`` (default ``MULTIRUN_DIR/report``):
 - ``summary.md``: the tables as markdown (mean over images per method and path count, and
   per swept setting for ablations; with true objects, a second table of the selection and
   level-of-detail figures);
-- ``index.html``: per image, the input, every run's render, a strip (input, structure alone,
+- ``index.html``: per image, the input, every run's render (a link to the run's
+  ``layers.html``, where a click recolours an object), a strip (input, structure alone,
   first 25 % of the paths, final) and its accumulated layers.
 """
 from __future__ import annotations
@@ -203,8 +204,10 @@ def html_page(rows: list[dict], folder: Path, out: Path) -> str:
             caption = f"{_label(row)} N={row['num_paths']}<br>MSE {row['mse']:.2e}"  # vector images reach 1e-5
             if row["vec"] is not None:
                 caption += f" · VeC {100 * row['vec']:.0f}%"
-            parts.append(f'<figure><img src="{link(row["run"], "final.png")}" alt="{html.escape(_label(row))}">'
-                         f"<figcaption>{caption}</figcaption></figure>")
+            render = f'<img src="{link(row["run"], "final.png")}" alt="{html.escape(_label(row))}">'
+            if (folder / row["run"] / "layers.html").exists():  # its page: the layers, and a click recolours an object
+                render = f'<a href="{link(row["run"], "layers.html")}">{render}</a>'
+            parts.append(f"<figure>{render}<figcaption>{caption}</figcaption></figure>")
         parts.append("</div>")
         for row in members:
             # The strip: what the SVG shows with its front hidden, up to the whole of it.

@@ -126,6 +126,8 @@ def test_experiment_end_to_end_and_report(tmp_path):
     page = (sweep / "report" / "index.html").read_text()
     sources = re.findall(r'src="([^"]+)"', page)
     assert sources and all((sweep / "report" / s).exists() for s in sources)
+    pages = re.findall(r'href="([^"]+/layers\.html)"', page)  # every run's render links its layers page
+    assert len(pages) == 4 and all((sweep / "report" / p).is_file() for p in pages)
     assert "<svg" in (sweep / "report" / "mse_by_paths.svg").read_text()
     assert "layered" in (sweep / "report" / "summary.md").read_text()
 
