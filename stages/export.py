@@ -47,9 +47,11 @@ def layers_page(paths_upto: list[int], svg: str | None = None, objects: dict | N
     render and a slider that adds the layers one by one, with the path count at each step.
 
     With ``svg`` (the final SVG's text) and ``objects`` (``labels``: (H, W) int, each
-    canvas pixel's object or -1, and ``paths``: each object's path ids, as
-    ``vector.edit.object_map`` finds them), the page also shows the SVG itself: a click
-    recolours the object under the pointer, as ``edit.py recolor --at`` would select it."""
+    canvas pixel's object or -1; ``paths``: each object's path ids, as
+    ``vector.edit.object_map`` finds them; ``same_fill``: each object's ids with those of
+    every object of its fill, ``vector.edit.same_fill``), the page also shows the SVG
+    itself: a click recolours the object under the pointer, as ``edit.py recolor --at``
+    (``--same-fill``, with the box ticked) would select it."""
     frames = [f"layers/upto_{j}.png" for j in range(len(paths_upto))]
     last = len(frames) - 1
     picker = ""
@@ -61,18 +63,20 @@ def layers_page(paths_upto: list[int], svg: str | None = None, objects: dict | N
 A click where no path is drawn puts every colour back.</p>
 <figure><div id="drawing">{inline}</div>
 <figcaption><input id="hue" type="range" min="0" max="359" step="1" value="180" aria-label="hue"><br>
+<label><input id="samefill" type="checkbox"> every object of its fill (<code>--same-fill</code>)</label><br>
 <span id="picked">no object picked</span></figcaption></figure>
 <script>
 const canvas = [{width}, {height}];
 const runs = {json.dumps(run_lengths(objects["labels"]))};
 const objects = {json.dumps(objects["paths"])};
+const sameFill = {json.dumps(objects["same_fill"])};
 const labels = new Int32Array(canvas[0] * canvas[1]);
-for (let i = 0, at = 0; i < runs.length; i += 2) {{ labels.fill(runs[i], at, at + runs[i + 1]); at += runs[i + 1]; }}
+for (let i = 0, start = 0; i < runs.length; i += 2) {{ labels.fill(runs[i], start, start + runs[i + 1]); start += runs[i + 1]; }}
 const drawing = document.querySelector("#drawing svg");
 // Sized by the canvas, so that a pointer's place maps onto the canvas pixels exactly.
 drawing.style.width = "320px"; drawing.style.height = (320 * canvas[1] / canvas[0]) + "px";
 drawing.style.outline = "1px solid #ccc";
-let picked = -1;
+let picked = -1, at = "";
 const original = new Map();
 function rotated(hex, degrees) {{
   const c = [1, 3, 5].map(i => parseInt(hex.slice(i, i + 2), 16) / 255);
@@ -87,12 +91,15 @@ function rotated(hex, degrees) {{
   const f = n => l - a * Math.max(-1, Math.min(k(n) - 3, 9 - k(n), 1));
   return "#" + [0, 8, 4].map(n => Math.round(f(n) * 255).toString(16).padStart(2, "0")).join("");
 }}
+function chosen() {{ return (document.getElementById("samefill").checked ? sameFill : objects)[picked]; }}
 function paint() {{
   for (const [element, fill] of original) element.setAttribute("fill", fill);
   original.clear();
+  document.getElementById("picked").textContent =
+    picked < 0 ? "no object picked" : "object of " + chosen().length + " paths at " + at;
   if (picked < 0) return;
   const degrees = Number(document.getElementById("hue").value);
-  for (const id of objects[picked]) {{
+  for (const id of chosen()) {{
     const element = document.getElementById(id);
     if (!element) continue;
     original.set(element, element.getAttribute("fill"));
@@ -104,11 +111,11 @@ drawing.addEventListener("click", event => {{
   const column = Math.min(canvas[0] - 1, Math.floor((event.clientX - box.left) / box.width * canvas[0]));
   const row = Math.min(canvas[1] - 1, Math.floor((event.clientY - box.top) / box.height * canvas[1]));
   picked = labels[row * canvas[0] + column];
-  document.getElementById("picked").textContent =
-    picked < 0 ? "no object picked" : "object of " + objects[picked].length + " paths at (" + column + ", " + row + ")";
+  at = "(" + column + ", " + row + ")";
   paint();
 }});
 document.getElementById("hue").addEventListener("input", paint);
+document.getElementById("samefill").addEventListener("change", paint);
 </script>
 """
     return f"""<!DOCTYPE html>
@@ -191,7 +198,7 @@ class ExportSvg(Stage):
     def run(self, scene: dict, image: dict) -> dict:
         import torch
 
-        from vector.edit import object_map
+        from vector.edit import object_map, same_fill
         from vector.raster import render_layers, render_scene, scene_masks
         from vector.scene import Scene
         from vector.svg import from_svg
@@ -201,7 +208,8 @@ class ExportSvg(Stage):
         with torch.no_grad():
             final = render_scene(back, background, self.fill_rule).numpy()
             upto = np.stack([r.numpy() for r in render_layers(back, background, self.fill_rule)] or [final])
-        labels, objects = object_map(back, scene_masks(back, self.fill_rule))
+        masks = scene_masks(back, self.fill_rule)
+        labels, objects = object_map(back, masks)
         roles = [p.role for p in back.paths]
         # A plain image is its background alone: one frame, of no path.
         counts = [sum(p.layer <= layer for p in back.paths) for layer in back.layers()] or [0]
@@ -209,6 +217,8 @@ class ExportSvg(Stage):
             "paths_upto": counts,
             "object_labels": labels.astype(np.int16 if len(objects) < 2 ** 15 else np.int32),
             "object_paths": [[f"path-{back.paths[k].id}" for k in chosen] for chosen in objects],
+            "object_same_fill": [[f"path-{back.paths[k].id}" for k in same_fill(back, chosen, masks=masks)]
+                                 for chosen in objects],
             "final.svg": written,
             "final": final.astype(np.float32),
             "upto": upto.astype(np.float32),
@@ -223,7 +233,8 @@ class ExportSvg(Stage):
         save_png(artifact["final"], run_dir / "final.png")
         for index, render in enumerate(artifact["upto"]):
             save_png(render, run_dir / "layers" / f"upto_{index}.png")
-        objects = {"labels": artifact["object_labels"], "paths": artifact["object_paths"]}
+        objects = {"labels": artifact["object_labels"], "paths": artifact["object_paths"],
+                   "same_fill": artifact["object_same_fill"]}
         (run_dir / "layers.html").write_text(layers_page(artifact["paths_upto"], artifact["final.svg"], objects),
                                              encoding="utf-8")
         return {key: artifact[key] for key in ("mse", "psnr", "ssim", "num_paths", "num_layers", "num_structure_paths")}

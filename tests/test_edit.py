@@ -1,6 +1,7 @@
 """Editing with the layers: selection, recolouring, levels of detail, the layers page."""
 from __future__ import annotations
 
+import contextlib
 import html.parser
 import re
 import shutil
@@ -265,11 +266,39 @@ def test_layers_page_is_valid_and_references_only_files_beside_it(run_folder):
         assert not source.startswith(("/", "http")) and (run_folder / source).is_file()
 
 
-def test_layers_page_click_recolours_exactly_the_object_under_the_pointer(run_folder):
+@contextlib.contextmanager
+def browser_page(path):
+    """A headless Chromium page showing the local file ``path`` (skips without either)."""
     playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
     browser_path = shutil.which("chromium") or shutil.which("chromium-browser")
     if browser_path is None:
         pytest.skip("no chromium on this machine")
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=browser_path, args=["--no-sandbox"])
+        try:
+            page = browser.new_page()
+            page.goto(path.as_uri())
+            yield page
+        finally:
+            browser.close()
+
+
+FILLS = "Object.fromEntries([...document.querySelectorAll('#drawing path')].map(e => [e.id, e.getAttribute('fill')]))"
+
+
+def click_pixel(page, scene, column, row):
+    """Click the page's drawing at the centre of canvas pixel (column, row)."""
+    drawing = page.locator("#drawing svg")
+    box = drawing.bounding_box()
+    drawing.click(position={"x": (column + 0.5) / scene.width * box["width"],
+                            "y": (row + 0.5) / scene.height * box["height"]})
+
+
+def changed_paths(page, before: dict) -> set:
+    return {name for name, fill in page.evaluate(FILLS).items() if fill != before[name]}
+
+
+def test_layers_page_click_recolours_exactly_the_object_under_the_pointer(run_folder):
     scene, _, _ = from_svg((run_folder / "final.svg").read_text())
     masks = scene_masks(scene)
     structure = [k for k, path in enumerate(scene.paths) if path.role == "structure"]
@@ -277,43 +306,53 @@ def test_layers_page_click_recolours_exactly_the_object_under_the_pointer(run_fo
     shown = masks[anchor] & ~np.any(masks[anchor + 1:], axis=0)
     row, column = np.argwhere(shown)[len(np.argwhere(shown)) // 2]
     expected = {f"path-{scene.paths[k].id}" for k in object_at(scene, column + 0.5, row + 0.5, masks=masks)}
-    with playwright.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=browser_path, args=["--no-sandbox"])
-        page = browser.new_page()
-        page.goto((run_folder / "layers.html").as_uri())
-        fills = "Object.fromEntries([...document.querySelectorAll('#drawing path')].map(e => [e.id, e.getAttribute('fill')]))"
-        before = page.evaluate(fills)
-        drawing = page.locator("#drawing svg")
-        box = drawing.bounding_box()
-        drawing.click(position={"x": (column + 0.5) / scene.width * box["width"],
-                                "y": (row + 0.5) / scene.height * box["height"]})
-        after = page.evaluate(fills)
-        changed = {name for name in before if before[name] != after[name]}
-        assert changed == expected
+    with browser_page(run_folder / "layers.html") as page:
+        before = page.evaluate(FILLS)
+        click_pixel(page, scene, column, row)
+        assert changed_paths(page, before) == expected
         assert page.locator("#picked").inner_text().startswith(f"object of {len(expected)} paths")
         page.locator("#hue").fill("0")  # a hue turn of nothing gives the colours back
-        assert page.evaluate(fills) == before
+        assert page.evaluate(FILLS) == before
         page.locator("#hue").fill("120")
-        assert {name for name, fill in page.evaluate(fills).items() if fill != before[name]} == expected
+        assert changed_paths(page, before) == expected
         row, column = np.argwhere(~masks.any(0))[0]  # the background layer alone: every colour back
-        drawing.click(position={"x": (column + 0.5) / scene.width * box["width"],
-                                "y": (row + 0.5) / scene.height * box["height"]})
-        assert page.evaluate(fills) == before and page.locator("#picked").inner_text() == "no object picked"
-        browser.close()
+        click_pixel(page, scene, column, row)
+        assert page.evaluate(FILLS) == before and page.locator("#picked").inner_text() == "no object picked"
+
+
+def test_layers_page_same_fill_box_takes_every_object_of_the_fill(tmp_path):
+    from stages.export import layers_page
+    from vector.edit import object_map
+
+    scene = Scene(64, 64)
+    scene.append(square(4, 4, 20), (0.8, 0.2, 0.2, 1), layer=1)    # two red squares apart ...
+    scene.append(square(40, 40, 20), (0.8, 0.2, 0.2, 1), layer=1)
+    scene.append(disc(46, 14, 10), (0.2, 0.3, 0.8, 1), layer=1)    # ... and a blue disc
+    scene.append(disc(14, 14, 4), (0.9, 0.6, 0.5, 1), layer=2, role="visual")  # a detail in the first square
+    svg = to_svg(scene, (1.0, 1.0, 1.0))
+    scene, _, _ = from_svg(svg)
+    masks = scene_masks(scene)
+    labels, objects = object_map(scene, masks)
+    ids = lambda chosen: [f"path-{scene.paths[k].id}" for k in chosen]  # noqa: E731
+    page_file = tmp_path / "layers.html"
+    page_file.write_text(layers_page([4], svg, {"labels": labels, "paths": [ids(o) for o in objects],
+                                                "same_fill": [ids(same_fill(scene, o, masks=masks)) for o in objects]}))
+    with browser_page(page_file) as page:
+        before = page.evaluate(FILLS)
+        click_pixel(page, scene, 8, 20)
+        assert changed_paths(page, before) == set(ids([0, 3]))
+        page.locator("#samefill").check()
+        assert changed_paths(page, before) == set(ids([0, 1, 3]))  # both squares, not the disc
+        assert page.locator("#picked").inner_text().startswith("object of 3 paths")
+        page.locator("#samefill").uncheck()
+        assert changed_paths(page, before) == set(ids([0, 3]))
 
 
 def test_layers_page_slider_in_a_headless_browser(run_folder):
-    playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
-    browser_path = shutil.which("chromium") or shutil.which("chromium-browser")
-    if browser_path is None:
-        pytest.skip("no chromium on this machine")
     import json
 
     counts = json.loads((run_folder / "metrics.json").read_text())
-    with playwright.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=browser_path, args=["--no-sandbox"])
-        page = browser.new_page()
-        page.goto((run_folder / "layers.html").as_uri())
+    with browser_page(run_folder / "layers.html") as page:
         slider = page.locator("#slider")
         last = int(slider.get_attribute("max"))
         assert last + 1 == counts["num_layers"]
@@ -324,4 +363,3 @@ def test_layers_page_slider_in_a_headless_browser(run_folder):
         assert page.evaluate("document.getElementById('frame').complete && document.getElementById('frame').naturalWidth") == 48
         slider.fill(str(last))
         assert f"{counts['num_paths']} paths" in page.locator("#caption").inner_text()
-        browser.close()
