@@ -99,6 +99,8 @@ def test_bad_image_exits_2_with_one_line(kind, tmp_path, filled_cache):
         (["method=sglive", "method.optimize.segment_weight=2"], "visual.segment_weight"),
         (["method=sglive", "method.optimize.init_regions=edges"], "visual.init_regions"),
         (["visual.keep_best=maybe"], "visual.keep_best must be true or false"),
+        (["color.mse_iterations_photo=-1"], "color.mse_iterations_photo"),
+        (["export.transparent=sometimes"], "export.transparent"),
     ],
 )
 def test_bad_option_exits_2(overrides, needle, tmp_path, cache_dir, image_file):
