@@ -184,11 +184,12 @@ class ExportSvg(Stage):
         over) for the input ``image`` (the load stage's artifact): at ``size``, with its
         backdrop path as the background layer, left out where ``transparent`` says."""
         from stages.load import CLEAR_SHARE
+        from vector.scene import Scene
         from vector.svg import split_backdrop, to_svg
 
         if self.size == "input" and "source_shape" in image:
             height, width = (int(v) for v in image["source_shape"])
-            scene.display = (width, height)
+            scene = Scene(scene.width, scene.height, scene.paths, (width, height))  # the caller's scene stays as it is
         scene, background = split_backdrop(scene, self.background, self.fill_rule)
         clear = self.transparent is True or (self.transparent == "auto" and image.get("clear", 0.0) >= CLEAR_SHARE)
         if clear and np.linalg.norm(np.subtract(background, self.background)) <= self.SAME_BACKGROUND:
@@ -198,7 +199,7 @@ class ExportSvg(Stage):
     def run(self, scene: dict, image: dict) -> dict:
         import torch
 
-        from vector.edit import object_map, same_fill
+        from vector.edit import object_map, same_fill, selector
         from vector.raster import render_layers, render_scene, scene_masks
         from vector.scene import Scene
         from vector.svg import from_svg
@@ -209,7 +210,8 @@ class ExportSvg(Stage):
             final = render_scene(back, background, self.fill_rule).numpy()
             upto = np.stack([r.numpy() for r in render_layers(back, background, self.fill_rule)] or [final])
         masks = scene_masks(back, self.fill_rule)
-        labels, objects = object_map(back, masks)
+        select = selector(back, masks=masks)  # one search per anchor, for both the objects and their fills
+        labels, objects = object_map(back, masks, select=select)
         roles = [p.role for p in back.paths]
         # A plain image is its background alone: one frame, of no path.
         counts = [sum(p.layer <= layer for p in back.paths) for layer in back.layers()] or [0]
@@ -217,8 +219,8 @@ class ExportSvg(Stage):
             "paths_upto": counts,
             "object_labels": labels.astype(np.int16 if len(objects) < 2 ** 15 else np.int32),
             "object_paths": [[f"path-{back.paths[k].id}" for k in chosen] for chosen in objects],
-            "object_same_fill": [[f"path-{back.paths[k].id}" for k in same_fill(back, chosen, masks=masks)]
-                                 for chosen in objects],
+            "object_same_fill": [[f"path-{back.paths[k].id}"
+                                  for k in same_fill(back, chosen, masks=masks, select=select)] for chosen in objects],
             "final.svg": written,
             "final": final.astype(np.float32),
             "upto": upto.astype(np.float32),

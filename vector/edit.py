@@ -13,6 +13,8 @@ each colour's perceived lightness, so texture and shading survive a recolour.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import torch
 
@@ -61,11 +63,20 @@ def _shown_object(front: int, anchor: int, select) -> list[int]:
     return select(front)
 
 
-def object_map(scene: Scene, masks: np.ndarray | None = None, inside: float = INSIDE) -> tuple[np.ndarray, list[list[int]]]:
+def selector(scene: Scene, inside: float = INSIDE, masks: np.ndarray | None = None, nested: bool = False):
+    """``select_object`` for ``scene`` as a function of the anchor's index alone, each
+    anchor's object found once however often it is asked for (the lists returned are shared:
+    do not change them)."""
+    masks = scene_masks(scene) if masks is None else masks
+    return functools.lru_cache(maxsize=None)(lambda index: select_object(scene, index, inside, masks, nested))
+
+
+def object_map(scene: Scene, masks: np.ndarray | None = None, inside: float = INSIDE,
+               select=None) -> tuple[np.ndarray, list[list[int]]]:
     """What ``object_at`` gives at every pixel at once: (labels (H, W) int32, the index of
     the pixel's object in ``objects`` or -1 where no path covers it; ``objects``, each a
     list of path indices, back to front). Each object is selected once, however many
-    pixels show it."""
+    pixels show it; ``select``: a ``selector`` of the scene to share with other calls."""
     masks = scene_masks(scene) if masks is None else masks
     height, width = masks.shape[1:] if len(masks) else (scene.height, scene.width)
     labels = np.full((height, width), -1, np.int32)
@@ -82,17 +93,14 @@ def object_map(scene: Scene, masks: np.ndarray | None = None, inside: float = IN
 
     front = front_most(np.ones(len(scene), bool))
     anchor = front_most(np.array([path.role == "structure" for path in scene.paths]))
-    selected: dict[int, list[int]] = {}
-
-    def select(index: int) -> list[int]:
-        if index not in selected:
-            selected[index] = select_object(scene, index, inside, masks)
-        return selected[index]
-
-    objects: dict[tuple, int] = {}
+    select = selector(scene, inside, masks) if select is None else select
+    objects: dict[tuple, int] = {}  # each object (its path indices) -> its label
     pairs, where = np.unique(np.stack([front.ravel(), anchor.ravel()], 1), axis=0, return_inverse=True)
-    ids = np.array([objects.setdefault(tuple(chosen), len(objects)) if (chosen := _shown_object(int(f), int(a), select)) else -1
-                    for f, a in pairs], np.int32)
+    ids = np.full(len(pairs), -1, np.int32)
+    for pair, (shown, behind) in enumerate(pairs):
+        chosen = _shown_object(int(shown), int(behind), select)
+        if chosen:
+            ids[pair] = objects.setdefault(tuple(chosen), len(objects))
     labels[:] = ids[where.reshape(-1)].reshape(height, width)
     return labels, [list(chosen) for chosen in objects]
 
@@ -121,20 +129,22 @@ def select_object(scene: Scene, anchor: int, inside: float = INSIDE, masks: np.n
 
 
 def same_fill(scene: Scene, chosen: list[int], inside: float = INSIDE, masks: np.ndarray | None = None,
-              nested: bool = False) -> list[int]:
+              nested: bool = False, select=None) -> list[int]:
     """``chosen`` (an object, anchored at its first index) with the objects of every other
     structure path of the anchor's colour (within ``SAME_COLOUR``) but a path covering the
     whole canvas (a background drawn as a path), back to front. An object anchored at a
-    detail path is returned as it is."""
+    detail path is returned as it is. ``select``: a ``selector`` of the scene (with the same
+    ``inside`` and ``nested``) to share with other calls."""
     if not chosen or scene.paths[chosen[0]].role != "structure":
         return chosen
     masks = scene_masks(scene) if masks is None else masks
+    select = selector(scene, inside, masks, nested) if select is None else select
     colour = scene.paths[chosen[0]].fill[:3]
     found = set(chosen)
     for index, path in enumerate(scene.paths):
         if index not in found and path.role == "structure" and not masks[index].all() \
                 and float(torch.linalg.vector_norm(path.fill[:3] - colour)) <= SAME_COLOUR:
-            found.update(select_object(scene, index, inside, masks, nested))
+            found.update(select(index))
     return sorted(found)
 
 
