@@ -29,7 +29,7 @@ from pathlib import Path
 OBJECT_FIGURES = ["edit_iou", "select_iou", "select_precision", "lod_mse_25", "lod_mse_50", "structure_mse",
                   "background_repaints"]
 COLUMNS = ["image", "method", "simplifier", "segmenter", "num_paths", "mse", "svg_mse", "psnr", "ssim", "vec", "paths",
-           "layers", "seconds", *OBJECT_FIGURES, "setting", "run"]
+           "specks", "layers", "seconds", *OBJECT_FIGURES, "setting", "run"]
 COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf"]
 
 
@@ -68,7 +68,8 @@ def collect(folder: Path) -> list[dict]:
             "segmenter": _short_target(config.get("segmenter")) if metrics.get("method") == "layered" else "-",
             "num_paths": config.get("num_paths"),
             "mse": metrics.get("mse"), "svg_mse": metrics.get("svg_mse"), "psnr": metrics.get("psnr"),
-            "ssim": metrics.get("ssim"), "vec": metrics.get("vec"), "paths": metrics.get("num_paths"), "layers": metrics.get("num_layers"),
+            "ssim": metrics.get("ssim"), "vec": metrics.get("vec"), "paths": metrics.get("num_paths"),
+            "specks": metrics.get("specks"), "layers": metrics.get("num_layers"),
             "seconds": (metrics.get("seconds") or {}).get("total"),
             **{key: metrics.get(key) for key in OBJECT_FIGURES},
             "setting": overrides,

@@ -9,9 +9,11 @@
     python bench/objects.py --references coarse nested        # VeC against the input's segmentations too
 
 For each image and method it runs the method with ``evaluation/segmenter=svg`` (the image's
-own SVG objects) and prints one row per run and the means per method: MSE, VeC against the
-objects, one-click selection (edit_iou, select_iou, select_precision), the first 25 % of
-the paths and the structure alone (lod), background repaints, paths and seconds. Then the
+own SVG objects) and prints one row per run and the means per method: MSE, ``zoom_mse``
+(the SVG against its source, both drawn at 4x the canvas: edges and specks the canvas'
+pixels hide), VeC against the objects, one-click selection (edit_iou, select_iou,
+select_precision), the first 25 % of the paths and the structure alone (lod), background
+repaints, specks (paths drawn on fewer than 4 px at 256), paths and seconds. Then the
 issue's targets, each with the figure it compares. Run folders go under ``--out``; the
 cache is the usual one, so a second call only re-reports.
 
@@ -43,8 +45,9 @@ METHODS = {
     "vtracer": ["method=vtracer"],
     "vtracer_compact": ["method=vtracer", "baselines.vtracer.filter_speckle=16", "baselines.vtracer.layer_difference=32"],
 }
-FIGURES = ["mse", "svg_mse", "vec", "edit_iou", "select_iou", "select_precision", "lod_mse_25", "lod_mse_50", "structure_mse",
-           "background_repaints", "num_paths"]
+FIGURES = ["mse", "svg_mse", "zoom_mse", "vec", "vec_without_specks", "edit_iou", "select_iou", "select_precision", "lod_mse_25", "lod_mse_50", "structure_mse",
+           "background_repaints", "specks", "num_paths"]
+ZOOM = 4  # zoom_mse: the SVG and its source drawn at this many times the canvas
 
 
 def vector_images(folder: Path) -> dict[str, Path]:
@@ -68,6 +71,17 @@ def source_vec(svg_text: str, width: int, height: int, inside: float, touch: flo
     objects = masks[masks.reshape(len(masks), -1).mean(1) >= min_share]
     counted = interactions(masks, objects, inside, touch)
     return float(np.nanmean(vector_compactness(masks, objects, counted=counted))), vec_misses(masks, objects, counted=counted)
+
+
+def zoom_mse(svg_text: str, source_text: str, width: int, height: int, factor: int = ZOOM) -> float:
+    """MSE of an SVG of a ``width`` x ``height`` px canvas against its source SVG, both drawn
+    by resvg at ``factor`` times that size: what the canvas' pixels cannot show, edges
+    placed between them and specks that mend one of them."""
+    from stages.evaluate import mse
+    from stages.objects import draw_svg
+
+    size = factor * width, factor * height
+    return round(mse(draw_svg(svg_text, *size), draw_svg(source_text, *size)), 7)
 
 
 def mean(values) -> float | None:
@@ -129,7 +143,12 @@ def main() -> None:
                         overrides += args.overrides
                     cfg = compose(overrides)
                     run = f"{method}_{paths}_s{seed}" if seeded else f"{method}_{paths}"
-                    results[(method, paths, seed, name)] = execute(cfg, Path(args.out) / run / name)
+                    folder_of_run = Path(args.out) / run / name
+                    metrics = results[(method, paths, seed, name)] = execute(cfg, folder_of_run)
+                    svg = (folder_of_run / "final.svg").read_text(encoding="utf-8")
+                    source = (folder / f"{name}.svg").read_text(encoding="utf-8")
+                    size = metrics["canvas"]["width"], metrics["canvas"]["height"]
+                    metrics["zoom_mse"] = zoom_mse(svg, source, *size)
                     for reference in args.references:
                         other = compose([*overrides, f"evaluation/segmenter={reference}"])
                         vec_against[(reference, method, paths, seed, name)] = execute(

@@ -160,6 +160,7 @@ evaluation:
     vec_inside: 0.85        # a path counts as inside a mask above this share of its area
     vec_touch: 0.05         # ... and as interacting with it above this share (edge slivers do not count)
     vec_min_share: 0.02     # masks smaller than this share of the canvas are not drawn
+    speck_area: 16          # px at 512 (4 at 256): a path drawn on fewer pixels counts as a speck
     seed: ${seed}
     caption: null           # for CLIP similarity (needs local CLIP weights)
     clip_model: openai/clip-vit-base-patch32

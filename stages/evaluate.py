@@ -16,6 +16,10 @@
   of at least ``vec_min_share`` of the canvas instead of ``vec_masks`` random ones, and
   object selection (``selection_figures``);
 - ``background_repaints``: paths in front of the first that redraw the plain background;
+- ``specks``: paths drawn on fewer than ``speck_area`` pixels (px at 512, scaled with the
+  canvas' area; coverage >= 0.5): dots that mend a pixel or two at the canvas size and show
+  as flecks when the SVG is drawn larger; ``vec_without_specks``: VeC of the other paths
+  (a speck lies inside the object of its pixel, so every speck raises VeC);
 - path, layer and contour counts and the SVG's size in bytes;
 - LPIPS (VGG) and CLIP similarity only where their weights are on this machine; otherwise
   ``null`` with the reason.
@@ -29,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline import Stage, UserError, check_seed
+from stages.images import length_scale
 from stages.segment import load_masks
 
 
@@ -80,6 +85,11 @@ def vec_misses(path_masks: np.ndarray, masks: np.ndarray, inside: float = 0.85, 
         else:
             counts["across"] += 1
     return counts
+
+
+def specks(path_masks: np.ndarray, area: float) -> np.ndarray:
+    """Which of the boolean (P, H, W) path masks cover fewer than ``area`` pixels: boolean (P,)."""
+    return path_masks.sum(axis=(1, 2)) < area
 
 
 def mse(a: np.ndarray, b: np.ndarray) -> float:
@@ -236,17 +246,20 @@ def clip_similarity(result: np.ndarray, caption: str, model: str) -> float:
 
 
 class Evaluate(Stage):
-    VERSION = 4
+    VERSION = 5
     LIBRARIES = ("torch", "scikit-image", "numpy", "resvg-py")
 
     def __init__(self, vec_masks: int = 4, vec_inside: float = 0.85, vec_touch: float = 0.05,
-                 vec_min_share: float = 0.02, seed: int = 0,
+                 vec_min_share: float = 0.02, speck_area: float = 16.0, seed: int = 0,
                  caption: str | None = None, clip_model: str = "openai/clip-vit-base-patch32",
                  background=(1.0, 1.0, 1.0)):
         if vec_masks < 1 or not 0 < vec_inside <= 1:
             raise UserError("evaluation.metrics.vec_masks must be >= 1 and vec_inside in (0, 1]")
         self.vec_masks, self.vec_inside, self.vec_min_share = int(vec_masks), float(vec_inside), float(vec_min_share)
         self.vec_touch = float(vec_touch)
+        if not speck_area >= 0:
+            raise UserError(f"evaluation.metrics.speck_area must be >= 0 (px at 512), got {speck_area!r}")
+        self.speck_area = float(speck_area)
         self.seed, self.caption, self.clip_model = check_seed(seed, "evaluation.metrics.seed"), caption, clip_model
         self.background = tuple(float(c) for c in background)
 
@@ -278,6 +291,12 @@ class Evaluate(Stage):
         figures["vec"] = round(float(np.mean(valid)), 4) if valid else None
         figures["vec_masks"] = [round(s, 4) if s == s else None for s in scores]
         figures["vec_misses"] = vec_misses(drawn, objects, counted=counted)
+        speck = specks(drawn, self.speck_area * length_scale(target) ** 2)
+        figures["specks"] = int(speck.sum())
+        # A speck lies inside whatever object its pixel is in, so each one counts for VeC.
+        solid = [s for s in (vector_compactness(drawn[~speck], objects, self.vec_inside, self.vec_touch)
+                             if chosen else []) if s == s]
+        figures["vec_without_specks"] = round(float(np.mean(solid)), 4) if solid else None
         figures["background_repaints"] = background_repaints(scene, drawn, target)
         renders = lod_renders(scene, background, rule)
         figures.update(lod_figures(renders, target))

@@ -181,3 +181,31 @@ def test_svg_mse_is_the_written_svg_as_a_viewer_draws_it():
     assert figures["mse"] == 0
     # A quarter of the canvas drawn red on white: green and blue off by 1 there.
     assert figures["svg_mse"] == pytest.approx(0.25 * 2 / 3, abs=1e-3)
+
+
+def test_specks_are_the_paths_drawn_on_a_few_pixels():
+    pytest.importorskip("resvg_py")
+    from stages.evaluate import Evaluate
+    from stages.masks import pack
+
+    target = np.ones((32, 32, 3), np.float32)
+    # In the object (the top-left quarter): a square of 64 px and a dot of 2 x 2 px. Outside
+    # it, a dash of 3 x 1 px; half in it, a bar of 8 x 4 px. 1 px here is 256 px at 512.
+    svg = ('<svg xmlns="http://www.w3.org/2000/svg" width="32" height="32" viewBox="0 0 32 32">'
+           '<rect width="32" height="32" fill="#ffffff"/><path d="M 0 0 L 8 0 L 8 8 L 0 8 Z" fill="#ff0000"/>'
+           '<path d="M 10 10 L 12 10 L 12 12 L 10 12 Z" fill="#0000ff"/>'
+           '<path d="M 10 25 L 13 25 L 13 26 L 10 26 Z" fill="#00ff00"/>'
+           '<path d="M 12 0 L 20 0 L 20 4 L 12 4 Z" fill="#ffff00"/></svg>')
+    masks = np.zeros((1, 32, 32), bool)
+    masks[0, :16, :16] = True
+    segmentation = {"masks": pack(masks), "canvas": (32, 32)}
+    run = lambda area: Evaluate(vec_masks=1, speck_area=area).run(  # noqa: E731
+        {"final": target, "final.svg": svg}, {"image": target}, segmentation)
+    assert run(5 * 256)["specks"] == 2   # the dot and the dash
+    assert run(4 * 256)["specks"] == 1   # the dash only
+    assert run(0)["specks"] == 0
+    # The square and the dot lie in the object, the bar across its border: VeC 2 / 3; the
+    # dot counted as a speck, 1 / 2.
+    assert run(5 * 256)["vec"] == pytest.approx(2 / 3, abs=1e-4)
+    assert run(5 * 256)["vec_without_specks"] == pytest.approx(1 / 2)
+    assert run(0)["vec_without_specks"] == run(0)["vec"]
