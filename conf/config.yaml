@@ -96,6 +96,7 @@ visual:
   error_threshold: 0.025    # per-pixel squared error below this needs no path
   bins: 137                 # quantile bins of the error
   min_region_area: 1.0      # smallest error region that gets a path: px at 512, scaled with the canvas side (at least 1 px)
+  min_region_area_flat: null   # ... on flat-colour artwork (null = min_region_area): 16 leaves no specks along its edges (preset=compact)
   epsilon: ${init_paths.epsilon}
   bridge_width: ${init_paths.bridge_width}
   outline: ${init_paths.outline}

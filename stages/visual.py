@@ -46,7 +46,11 @@ so is Adam's step for the points (``lr_points``), so that a path travels the sam
 the picture in a round at any canvas size. ``lr_points_flat`` (not in the paper), when
 given, replaces it on flat-colour artwork (``stages.segment.is_flat``): there the error
 left is along exact edges, which a smaller step fits better, while a photo's paths have
-texture to cross.
+texture to cross. ``min_region_area_flat`` (not in the paper), when given, replaces
+``min_region_area`` there: flat artwork whose structure fits its edges leaves error
+regions of a pixel or two along them, and a path placed on one ends as a speck that mends
+that pixel at the canvas size and shows as a fleck when the SVG is drawn larger; a photo's
+small regions are its texture.
 
 ``final_cleanup`` (not in the paper): the last round's paths are judged by the same
 removal rule too (no merging, no more steps): ``plain``, those lying mostly (half their
@@ -208,7 +212,8 @@ class VisualRefinement(Stage):
 
     def __init__(self, num_paths: int, rounds: int = 5, add_fraction: float = 0.6, iterations: int = 100,
                  cleanup_iterations: int = 50, error_threshold: float = 0.025, bins: int = 137,
-                 min_region_area: float = 1.0, epsilon: float = 5.0, bridge_width: float = 3.0,
+                 min_region_area: float = 1.0, min_region_area_flat: float | None = None,
+                 epsilon: float = 5.0, bridge_width: float = 3.0,
                  insert_cover: float = 0.7, insert_area_ratio: float = 1.1, remove_threshold: float = 7.0,
                  merge_min_overlap: float = 3.0, merge_colour_distance: float = 0.1, lr_points: float = 2.0,
                  lr_points_flat: float | None = None, lr_colours: float = 0.01, betas=(0.9, 0.9), eps: float = 1e-6,
@@ -260,6 +265,10 @@ class VisualRefinement(Stage):
         self.merge_colour_distance = float(merge_colour_distance)
         self.lr_points, self.lr_colours, self.betas, self.eps = float(lr_points), float(lr_colours), tuple(betas), float(eps)
         self.lr_points_flat = None if lr_points_flat is None else float(lr_points_flat)
+        if min_region_area < 0 or not (min_region_area_flat is None or min_region_area_flat >= 0):
+            raise UserError(f"visual.min_region_area and min_region_area_flat must be >= 0 (px at 512), "
+                            f"got {min_region_area!r} and {min_region_area_flat!r}")
+        self.min_region_area_flat = None if min_region_area_flat is None else float(min_region_area_flat)
         self.background = tuple(float(c) for c in background)
         self.schedule = None if schedule is None else [int(n) for n in schedule]
         if self.schedule is not None and (not self.schedule or min(self.schedule) < 1):
@@ -322,7 +331,8 @@ class VisualRefinement(Stage):
             # does not grow with the canvas, so their area grows with the side. Scaled by the
             # area, a 512 px canvas found no region left to place a path in long before the
             # budget was spent.
-            regions = error_regions(error, self.bins, count, self.min_region_area * self._scale, owner)
+            least = self.min_region_area_flat if self._flat and self.min_region_area_flat is not None else self.min_region_area
+            regions = error_regions(error, self.bins, count, least * self._scale, owner)
         regions = regions[:max(1, int(share * len(regions)))]
         self._queried = np.zeros(render.shape[:2], bool)  # this round's: SGLIVE segments anew each block
         for region in regions:
@@ -723,7 +733,7 @@ class VisualRefinement(Stage):
         target = torch.as_tensor(picture, device=device)
         self._bg = torch.tensor(self.background, device=device)
         self._scale = length_scale(picture)
-        if self.lr_points_flat is not None:
+        if self.lr_points_flat is not None or self.min_region_area_flat is not None:
             from stages.segment import is_flat
 
             self._flat = is_flat(picture)

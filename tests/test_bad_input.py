@@ -101,6 +101,8 @@ def test_bad_image_exits_2_with_one_line(kind, tmp_path, filled_cache):
         (["visual.keep_best=maybe"], "visual.keep_best must be true or false"),
         (["color.mse_iterations_photo=-1"], "color.mse_iterations_photo"),
         (["export.transparent=sometimes"], "export.transparent"),
+        (["visual.min_region_area_flat=-1"], "visual.min_region_area"),
+        (["evaluation.metrics.speck_area=-1"], "evaluation.metrics.speck_area"),
     ],
 )
 def test_bad_option_exits_2(overrides, needle, tmp_path, cache_dir, image_file):

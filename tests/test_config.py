@@ -69,7 +69,9 @@ def test_the_compact_preset_sets_its_keys_and_the_command_line_still_wins():
     # The preset comes after the primary config in the defaults list: there, its values win
     # over config.yaml's, and a key given on the command line wins over both.
     default, compact = compose([]), compose(["preset=compact"])
-    assert (compact.refit.iterations, compact.visual.final_cleanup, compact.visual.final_cleanup_tolerance) == (100, "all", 0.1)
+    assert (compact.refit.iterations, compact.visual.final_cleanup, compact.visual.final_cleanup_tolerance,
+            compact.visual.min_region_area_flat) == (100, "all", 0.1, 16)
     assert (default.refit.iterations, default.visual.final_cleanup) != (100, "all")
+    assert default.visual.min_region_area_flat is None
     assert compose(["preset=compact", "refit.iterations=60"]).refit.iterations == 60
     assert compact.visual.lr_points == default.visual.lr_points

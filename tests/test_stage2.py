@@ -571,6 +571,26 @@ def test_flat_artwork_takes_the_flat_step():
     assert not np.array_equal(flat_step, result(lr_points=8.0, lr_points_flat=8.0))
 
 
+def test_flat_artwork_places_no_path_on_an_error_region_under_its_smallest_area():
+    from vector.raster import scene_masks
+
+    image = np.full((64, 64, 3), 0.9, np.float32)
+    image[10:12, 10:12] = (0.1, 0.2, 0.7)   # 4 px, a pixel or two of error as an edge leaves
+    image[40:47, 40:47] = (0.7, 0.1, 0.1)   # 49 px
+
+    def placed(flat, **settings):
+        stage = refinement(**settings)
+        stage._plain, stage._flat = None, flat
+        scene = simple_scene()
+        stage.add_paths(scene, 4, image, image)
+        return [tuple(np.argwhere(m).mean(0).round().astype(int)) for m in scene_masks(scene)[1:]]
+
+    # 128 px at 512, scaled with the side: 16 px at 64.
+    assert len(placed(True, min_region_area=1.0)) == 2
+    assert placed(True, min_region_area=1.0, min_region_area_flat=128.0) == [(43, 43)]
+    assert len(placed(False, min_region_area=1.0, min_region_area_flat=128.0)) == 2  # a photo's texture
+
+
 @pytest.mark.parametrize("keep_best", [False, True])
 def test_a_round_keeps_the_best_scene_its_steps_passed_through(keep_best):
     # A path already on its square, moved by steps of 25 px: every step makes it worse.
