@@ -19,7 +19,8 @@
 - ``specks``: paths drawn on fewer than ``speck_area`` pixels (px at 512, scaled with the
   canvas' area; coverage >= 0.5): dots that mend a pixel or two at the canvas size and show
   as flecks when the SVG is drawn larger; ``vec_without_specks``: VeC of the other paths
-  (a speck lies inside the object of its pixel, so every speck raises VeC);
+  (a speck lies inside the object of its pixel, so every speck raises VeC); on flat artwork
+  whose paths are a quarter specks or more, ``specks_note`` says so (and is logged);
 - path, layer and contour counts and the SVG's size in bytes;
 - LPIPS (VGG) and CLIP similarity only where their weights are on this machine; otherwise
   ``null`` with the reason.
@@ -27,6 +28,7 @@
 from __future__ import annotations
 
 import importlib.util
+import logging
 import os
 from pathlib import Path
 
@@ -34,7 +36,10 @@ import numpy as np
 
 from pipeline import Stage, UserError, check_seed
 from stages.images import length_scale
-from stages.segment import load_masks
+from stages.segment import is_flat, load_masks
+
+log = logging.getLogger(__name__)
+SPECK_SHARE = 0.25  # a share of specks among the paths worth a note
 
 
 def interactions(path_masks: np.ndarray, masks: np.ndarray, inside: float = 0.85,
@@ -246,7 +251,7 @@ def clip_similarity(result: np.ndarray, caption: str, model: str) -> float:
 
 
 class Evaluate(Stage):
-    VERSION = 5
+    VERSION = 6
     LIBRARIES = ("torch", "scikit-image", "numpy", "resvg-py")
 
     def __init__(self, vec_masks: int = 4, vec_inside: float = 0.85, vec_touch: float = 0.05,
@@ -293,6 +298,10 @@ class Evaluate(Stage):
         figures["vec_misses"] = vec_misses(drawn, objects, counted=counted)
         speck = specks(drawn, self.speck_area * length_scale(target) ** 2)
         figures["specks"] = int(speck.sum())
+        if speck.sum() >= SPECK_SHARE * len(speck) and is_flat(target):
+            figures["specks_note"] = (f"{int(speck.sum())} of the {len(speck)} paths are specks, dots that mend a pixel "
+                                      "or two of an edge and show as flecks when the SVG is drawn larger "
+                                      "(preset=compact places no path on so small an error of flat artwork)")
         # A speck lies inside whatever object its pixel is in, so each one counts for VeC.
         solid = [s for s in (vector_compactness(drawn[~speck], objects, self.vec_inside, self.vec_touch)
                              if chosen else []) if s == s]
@@ -318,6 +327,9 @@ class Evaluate(Stage):
 
     def report(self, artifact: dict, run_dir: Path) -> dict:
         from stages.images import save_png
+
+        if artifact.get("specks_note"):
+            log.info("%s", artifact["specks_note"])
 
         for key, value in artifact.items():
             if key.startswith("render_"):

@@ -209,3 +209,5 @@ def test_specks_are_the_paths_drawn_on_a_few_pixels():
     assert run(5 * 256)["vec"] == pytest.approx(2 / 3, abs=1e-4)
     assert run(5 * 256)["vec_without_specks"] == pytest.approx(1 / 2)
     assert run(0)["vec_without_specks"] == run(0)["vec"]
+    # Half the paths are specks on this flat picture: the figures say so.
+    assert "2 of the 4 paths are specks" in run(5 * 256)["specks_note"] and "specks_note" not in run(0)
