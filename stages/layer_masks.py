@@ -45,6 +45,16 @@ pixels are, overlapping the part by the band so no crack opens. Parts inside a c
 (an eye in a face), parts that would cut it apart (the bars across a mouth) and small ones
 (a highlight on the edge) leave it whole, completed behind them.
 
+With ``join_hidden`` (on flat artwork, with ``same_colour``), pieces of one colour of the
+most simplified level that a shape in front of them cuts apart (a face that the band of its
+glasses cuts into a forehead and a chin) become one shape completed behind it
+(``completions``): their convex hull, placed before the level's own masks, so that the
+pieces lie inside it with its colour and are dropped, and the shape in front goes a layer
+forward. The hull must add at most half what the pieces show, next to none of the plain
+background, and only shapes lying mostly inside it that do not hold the pieces: two eyes of
+one colour are not joined across the face around them, two wheels not across the white
+between them, a jar's two panels not across the frame around them.
+
 All placed masks are kept here; ``select_structure`` (used by the path initialisation)
 applies the structure budget, so that a sweep over ``num_paths`` reuses this stage.
 Output artifact: ``masks`` (bit-packed, back to front), ``mask_layer``, ``mask_level``,
@@ -57,7 +67,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline import Stage, UserError
+from pipeline import Stage, UserError, check_flag
 from stages.images import length_scale
 from stages.masks import BoxedMask, pack
 from stages.segment import is_flat, load_masks
@@ -83,6 +93,15 @@ PART_SHARE = 0.05
 MIN_REMAINDER = 0.25
 # The pieces of a cut container that count (and stay): a smaller one is a crumb left between parts.
 PIECE_SHARE = 0.05
+# A shape that a completion hides (``LayerMasks.completions``) lies at least this share inside
+# the completed hull: the glasses across a face, not the face around two eyes.
+HIDDEN_INSIDE = 0.5
+# ... and the hull adds at most this share of the pieces' pixels (a face's forehead and chin
+# behind its glasses: 0.4; an ape's arms and head round its face and hands: more).
+HIDDEN_ADDED = 0.5
+# ... and the hull's pixels that no mask of the level covers (the crumbs between them) are at
+# most this share of what it adds.
+HIDDEN_UNCOVERED = 0.1
 
 
 def _pieces(mask: np.ndarray) -> list[np.ndarray]:
@@ -104,13 +123,13 @@ def inscribed_radius(mask: np.ndarray) -> float:
 
 
 class LayerMasks(Stage):
-    VERSION = 8  # 8: a mask the plain background cuts apart is no shape
+    VERSION = 11  # 11: join_hidden
     LIBRARIES = ("numpy", "scipy")
 
     def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5,
                  plain_background: float | None = None, background_share: float = 0.8,
                  same_colour: float | None = None, min_area: float = 0.0, rim_radius: float = 0.0,
-                 behind_outline: float | None = None):
+                 behind_outline: float | None = None, join_hidden: bool = False):
         for name, value in (("plain_background", plain_background), ("same_colour", same_colour)):
             if value is not None and value <= 0:
                 raise UserError(f"layer_masks.{name} must be > 0 (an RGB distance) or null, got {value!r}")
@@ -124,6 +143,7 @@ class LayerMasks(Stage):
         if behind_outline is not None and behind_outline < 0:
             raise UserError(f"layer_masks.behind_outline must be >= 0 (px at 512) or null, got {behind_outline!r}")
         self.behind_outline = None if behind_outline is None else float(behind_outline)
+        self.join_hidden = check_flag(join_hidden, "layer_masks.join_hidden")
         self.plain_background = None if plain_background is None else float(plain_background)
         for name, value in (("duplicate_iou", duplicate_iou), ("swallow_fraction", swallow_fraction),
                             ("inside_fraction", inside_fraction), ("background_share", background_share)):
@@ -298,6 +318,77 @@ class LayerMasks(Stage):
                 trimmed[outer] = remainder
         return trimmed
 
+    def completions(self, masks: np.ndarray, image: np.ndarray, plain: np.ndarray) -> list[np.ndarray]:
+        """The shapes completed behind what cuts them apart: boolean (H, W) masks, each the
+        convex hull of two or more of ``masks`` (boolean (M, H, W): one level's, largest
+        first) whose median colours of ``image`` ((H, W, 3) in [0, 1]) lie within
+        ``same_colour`` of the largest one's. A piece joins when the hull of the joined
+        pieces adds at most ``HIDDEN_ADDED`` of the pixels they hold, at most ``HIDDEN_UNCOVERED`` of them
+        on ``plain`` (the plain background) or on no mask, and every other mask
+        it covers lies at least ``HIDDEN_INSIDE`` inside it and holds less than half of each
+        piece (a shape in front of the pieces, not one around them). Pieces under ``PART_SHARE`` of what is joined (a
+        highlight) do not join."""
+        from skimage.morphology import convex_hull_image
+
+        if len(masks) < 2:
+            return []
+        areas = masks.reshape(len(masks), -1).sum(1)
+        colours = [np.median(image[m], axis=0) if a else None for m, a in zip(masks, areas)]
+        # Each pixel's smallest mask (a level's masks hold the holes they enclose), but for
+        # the masks of the plain background: their pixels off it (an anti-aliased rim, or all
+        # of the canvas, the holes filled) are on no mask.
+        backdrop = [np.count_nonzero(m & plain) >= self.background_share * a for m, a in zip(masks, areas)]
+        owner = np.full(masks.shape[1:], -1)
+        for k in np.argsort(-areas, kind="stable"):
+            if not backdrop[k]:
+                owner[masks[k]] = k
+        joined: set[int] = set()
+        result = []
+        for seed in np.argsort(-areas, kind="stable"):
+            if seed in joined or not areas[seed] or backdrop[seed]:
+                continue
+            group = [int(seed)]
+            union = masks[seed].copy()
+            alike = [int(j) for j in np.argsort(-areas, kind="stable") if j != seed and j not in joined and areas[j]
+                     and not backdrop[j] and np.linalg.norm(colours[j] - colours[seed]) <= self.same_colour]
+            grown = True
+            while grown:
+                grown = False
+                for j in alike:
+                    if j in group or areas[j] < PART_SHARE * np.count_nonzero(union):
+                        continue
+                    candidate = union | masks[j]
+                    hull = convex_hull_image(candidate)
+                    if self._hides(hull, candidate, owner, masks, set(alike) | set(group), group + [j], plain):
+                        group.append(j)
+                        union, grown = candidate, True
+            if len(group) > 1:
+                joined.update(group)
+                result.append(convex_hull_image(union))
+        return result
+
+    @staticmethod
+    def _hides(hull: np.ndarray, pieces: np.ndarray, owner: np.ndarray, masks: np.ndarray, alike: set[int],
+               group: list[int], plain: np.ndarray) -> bool:
+        """Whether ``hull`` completes ``pieces`` (the union of ``masks[group]``) behind shapes
+        in front of them (the rule of ``completions``; ``owner``: the smallest mask of each
+        pixel, -1 for none; ``plain``: the plain background's pixels)."""
+        gap = hull & ~pieces
+        added = np.count_nonzero(gap)
+        if added > HIDDEN_ADDED * np.count_nonzero(pieces):
+            return False
+        # The plain background counts as uncovered: hidden there would be a notch filled in
+        # (a crescent's hull); the hull of anti-aliased pixels adds a few of it.
+        covering = np.where(plain[gap], -1, owner[gap])
+        if np.count_nonzero(covering < 0) > HIDDEN_UNCOVERED * added:
+            return False
+        hidden = [masks[k] for k in np.unique(covering[covering >= 0]) if k not in alike]
+        # A mask holding half a piece or more lies around the pieces (a jar's frame round its
+        # two panels, the holes filled), not in front of them.
+        return all(np.count_nonzero(hull & mask) >= HIDDEN_INSIDE * np.count_nonzero(mask)
+                   and all(np.count_nonzero(mask & masks[j]) < 0.5 * np.count_nonzero(masks[j]) for j in group)
+                   for mask in hidden)
+
     def run(self, masks: dict, image: dict | None = None) -> dict:
         stack = load_masks(masks)
         levels = masks["mask_level"]
@@ -307,6 +398,14 @@ class LayerMasks(Stage):
             from stages.images import plain_background
 
             plain = plain_background(image["image"], self.plain_background)
+        if self.join_hidden and self.same_colour is not None and image is not None and len(stack) \
+                and is_flat(image["image"]):
+            coarsest = levels == levels[0]
+            extra = self.completions(stack[coarsest], image["image"], plain)
+            if extra:
+                log.info("%d shape(s) completed behind what cuts them apart", len(extra))
+                stack = np.concatenate([np.stack(extra), stack])
+                levels = np.concatenate([np.full(len(extra), levels[0]), levels])
         least = self.min_area * length_scale(plain) ** 2
         rim = self.rim_radius * length_scale(plain)
         background = BoxedMask.of(np.ones((height, width), bool))

@@ -103,6 +103,7 @@ def test_bad_image_exits_2_with_one_line(kind, tmp_path, filled_cache):
         (["export.transparent=sometimes"], "export.transparent"),
         (["visual.min_region_area_flat=-1"], "visual.min_region_area"),
         (["evaluation.metrics.speck_area=-1"], "evaluation.metrics.speck_area"),
+        (["layer_masks.join_hidden=maybe"], "layer_masks.join_hidden must be true or false"),
     ],
 )
 def test_bad_option_exits_2(overrides, needle, tmp_path, cache_dir, image_file):

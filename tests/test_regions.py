@@ -395,3 +395,51 @@ def test_a_mask_the_plain_background_cuts_apart_is_no_shape():
     assert len(kept) == 3
     assert np.array_equal(kept[1], sun) and np.array_equal(kept[2], ray)
     assert not any(m[64, 64] and m[110, 64] for m in kept[1:])
+
+
+def _joined(image: np.ndarray, join_hidden: bool):
+    """The layered masks (and their layers) of ``image``'s flat segments, with or without
+    ``join_hidden``."""
+    layered = LayerMasks(plain_background=0.1, same_colour=0.1, join_hidden=join_hidden).run(
+        masks=FlatSegmenter(min_area=100).run(image={"image": image}), image={"image": image})
+    return load_masks(layered), layered["mask_layer"]
+
+
+def _best_iou(masks: np.ndarray, shape: np.ndarray) -> tuple[float, int]:
+    """The best IoU of ``shape`` with a layered mask but the full-canvas one, and that mask's index."""
+    scores = [(m & shape).sum() / (m | shape).sum() for m in masks[1:]]
+    return float(max(scores)), int(np.argmax(scores)) + 1
+
+
+def test_a_face_cut_in_two_by_its_glasses_is_one_shape_behind_them():
+    """A yellow face filling an emoji's canvas with a dark band across it, from border to
+    border: the face shows as two pieces, which join into one disc behind the band (the face
+    drawn whole, the band a layer in front), so that a click on either piece takes the whole
+    face."""
+    image = np.ones((SIZE, SIZE, 3), np.float32)
+    face, band = disc(64, 64, 64), (yy >= 50) & (yy < 70)
+    image[face] = (1.0, 0.8, 0.3)
+    image[band] = (0.15, 0.17, 0.2)
+    masks, layer = _joined(image, True)
+    score, whole = _best_iou(masks, face)
+    assert score > 0.97
+    band_score, glasses = _best_iou(masks, band)
+    assert band_score > 0.97 and layer[whole] < layer[glasses]
+    assert _best_iou(masks, face & (yy < 50))[0] < 0.5 and _best_iou(masks, face & (yy >= 70))[0] < 0.6  # no pieces left
+    assert _best_iou(_joined(image, False)[0], face)[0] < 0.7          # off: two pieces
+
+
+def test_pieces_of_one_colour_are_not_joined_across_a_shape_around_them_or_the_background():
+    """Two yellow eyes in a blue face (the face lies around them, not in front of them) and
+    two dark wheels apart on white (their hull would take the background between them): no
+    shape is joined."""
+    image = np.ones((SIZE, SIZE, 3), np.float32)
+    image[disc(40, 40, 30)] = (0.2, 0.3, 0.9)
+    image[disc(32, 28, 6) | disc(32, 52, 6)] = (1.0, 0.8, 0.3)
+    image[disc(100, 40, 14) | disc(100, 76, 14)] = (0.1, 0.1, 0.1)
+    segments = load_masks(FlatSegmenter(min_area=100).run(image={"image": image}))
+    rule = LayerMasks(plain_background=0.1, same_colour=0.1, join_hidden=True)
+    assert rule.completions(segments, image, plain_background(image, 0.1)) == []
+    joined, layer = _joined(image, True)
+    plain, plain_layer = _joined(image, False)
+    assert len(joined) == len(plain) and np.array_equal(joined, plain) and np.array_equal(layer, plain_layer)
