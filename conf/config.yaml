@@ -45,7 +45,7 @@ layer_masks:
   min_area: ${segmenter.min_area}   # px at 512: a mask the plain background cut leaves smaller than this is left out
   rim_radius: 6.0           # px at 512: ... and one it took half of and left thinner than this (inscribed radius); on flat artwork a mask this thin of the colour of a shape it touches joins that shape: both a shape's rim (0 = off)
   behind_outline: 2.0       # px at 512: on flat artwork a shape reaches this far behind a part on its outline (a roof on a house), not behind all of it (null = the whole part, the paper)
-  join_hidden: false        # on flat artwork, pieces of one colour that a shape in front cuts apart (a face cut by its glasses) become one shape behind it
+  join_hidden: true         # on flat artwork, pieces of one colour that a shape in front cuts apart (a face cut by its glasses) become one shape behind it (false = the paper)
 
 init_paths:
   _target_: stages.init_paths.DouglasPeuckerInit

@@ -123,7 +123,7 @@ def inscribed_radius(mask: np.ndarray) -> float:
 
 
 class LayerMasks(Stage):
-    VERSION = 11  # 11: join_hidden
+    VERSION = 13  # 13: join_hidden
     LIBRARIES = ("numpy", "scipy")
 
     def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5,
@@ -321,8 +321,9 @@ class LayerMasks(Stage):
     def completions(self, masks: np.ndarray, image: np.ndarray, plain: np.ndarray) -> list[np.ndarray]:
         """The shapes completed behind what cuts them apart: boolean (H, W) masks, each the
         convex hull of two or more of ``masks`` (boolean (M, H, W): one level's, largest
-        first) whose median colours of ``image`` ((H, W, 3) in [0, 1]) lie within
-        ``same_colour`` of the largest one's. A piece joins when the hull of the joined
+        first) whose own colours (the median of ``image``, (H, W, 3) in [0, 1], over their
+        pixels that no smaller mask holds) lie within ``same_colour`` of the largest one's,
+        none of them inside another (a mask's holes are in it). A piece joins when the hull of the joined
         pieces adds at most ``HIDDEN_ADDED`` of the pixels they hold, at most ``HIDDEN_UNCOVERED`` of them
         on ``plain`` (the plain background) or on no mask, and every other mask
         it covers lies at least ``HIDDEN_INSIDE`` inside it and holds less than half of each
@@ -333,7 +334,6 @@ class LayerMasks(Stage):
         if len(masks) < 2:
             return []
         areas = masks.reshape(len(masks), -1).sum(1)
-        colours = [np.median(image[m], axis=0) if a else None for m, a in zip(masks, areas)]
         # Each pixel's smallest mask (a level's masks hold the holes they enclose), but for
         # the masks of the plain background: their pixels off it (an anti-aliased rim, or all
         # of the canvas, the holes filled) are on no mask.
@@ -342,6 +342,9 @@ class LayerMasks(Stage):
         for k in np.argsort(-areas, kind="stable"):
             if not backdrop[k]:
                 owner[masks[k]] = k
+        # A mask's own colour, not its holes': a jar's grey frame round its white panels.
+        colours = [np.median(image[owner == k] if (owner == k).any() else image[m], axis=0) if a else None
+                   for k, (m, a) in enumerate(zip(masks, areas))]
         joined: set[int] = set()
         result = []
         for seed in np.argsort(-areas, kind="stable"):
@@ -355,8 +358,9 @@ class LayerMasks(Stage):
             while grown:
                 grown = False
                 for j in alike:
-                    if j in group or areas[j] < PART_SHARE * np.count_nonzero(union):
-                        continue
+                    if j in group or areas[j] < PART_SHARE * np.count_nonzero(union) \
+                            or np.count_nonzero(masks[j] & union) >= 0.5 * min(areas[j], np.count_nonzero(union)):
+                        continue  # a highlight, a hole of the pieces or a mask round them: nothing cut apart
                     candidate = union | masks[j]
                     hull = convex_hull_image(candidate)
                     if self._hides(hull, candidate, owner, masks, set(alike) | set(group), group + [j], plain):
