@@ -53,7 +53,8 @@ pieces lie inside it with its colour and are dropped, and the shape in front goe
 forward. The hull must add at most half what the pieces show, next to none of the plain
 background, and only shapes lying mostly inside it that do not hold the pieces: two eyes of
 one colour are not joined across the face around them, two wheels not across the white
-between them, a jar's two panels not across the frame around them.
+between them, a jar's two panels not across the frame around them. Pieces under 1 % of
+the canvas (a pattern's tiles) do not join.
 
 All placed masks are kept here; ``select_structure`` (used by the path initialisation)
 applies the structure budget, so that a sweep over ``num_paths`` reuses this stage.
@@ -99,6 +100,8 @@ HIDDEN_INSIDE = 0.5
 # ... and the hull adds at most this share of the pieces' pixels (a face's forehead and chin
 # behind its glasses: 0.4; an ape's arms and head round its face and hands: more).
 HIDDEN_ADDED = 0.5
+# Pieces under this share of the canvas are not joined: a pattern's tiles, not a cut shape.
+JOIN_MIN_SHARE = 0.01
 # ... and the hull's pixels that no mask of the level covers (the crumbs between them) are at
 # most this share of what it adds.
 HIDDEN_UNCOVERED = 0.1
@@ -113,6 +116,44 @@ def _pieces(mask: np.ndarray) -> list[np.ndarray]:
     return [labels == k + 1 for k in np.flatnonzero(sizes >= PIECE_SHARE * max(int(sizes.sum()), 1))]
 
 
+def _hull_points(mask: np.ndarray) -> np.ndarray:
+    """The corners (float (N, 2), row and column in px) of the convex hull of a boolean mask's
+    pixel squares."""
+    from scipy import ndimage
+    from scipy.spatial import ConvexHull, QhullError
+
+    edge = mask & ~ndimage.binary_erosion(mask)
+    rows, cols = np.nonzero(edge)
+    points = np.concatenate([np.stack([rows + dy, cols + dx], 1) for dy in (0, 1) for dx in (0, 1)]).astype(np.float64)
+    try:
+        return points[ConvexHull(points).vertices]
+    except (QhullError, ValueError):
+        return points
+
+
+def _box(mask: np.ndarray) -> tuple[int, int, int, int]:
+    """The rows and columns a boolean mask spans: (top, bottom, left, right), inclusive."""
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    return int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1])
+
+
+def _meet(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool:
+    """Whether two boxes (``_box``) share a pixel."""
+    return a[0] <= b[1] and b[0] <= a[1] and a[2] <= b[3] and b[2] <= a[3]
+
+
+def _hull_size(points: np.ndarray) -> tuple[float, float]:
+    """The area (px²) and perimeter (px) of the convex hull of ``points`` (float (N, 2)); 0, 0
+    when they lie on a line."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = ConvexHull(points)
+    except (QhullError, ValueError):
+        return 0.0, 0.0
+    return float(hull.volume), float(hull.area)  # in the plane, volume is the area, area the perimeter
+
+
 def inscribed_radius(mask: np.ndarray) -> float:
     """The largest distance in px from a pixel of a boolean mask to the nearest pixel outside it
     (beyond the array's edges is outside): the radius of the largest disc inside it, plus
@@ -123,7 +164,7 @@ def inscribed_radius(mask: np.ndarray) -> float:
 
 
 class LayerMasks(Stage):
-    VERSION = 13  # 13: join_hidden
+    VERSION = 14  # 14: join_hidden
     LIBRARIES = ("numpy", "scipy")
 
     def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5,
@@ -323,12 +364,13 @@ class LayerMasks(Stage):
         convex hull of two or more of ``masks`` (boolean (M, H, W): one level's, largest
         first) whose own colours (the median of ``image``, (H, W, 3) in [0, 1], over their
         pixels that no smaller mask holds) lie within ``same_colour`` of the largest one's,
-        none of them inside another (a mask's holes are in it). A piece joins when the hull of the joined
-        pieces adds at most ``HIDDEN_ADDED`` of the pixels they hold, at most ``HIDDEN_UNCOVERED`` of them
-        on ``plain`` (the plain background) or on no mask, and every other mask
-        it covers lies at least ``HIDDEN_INSIDE`` inside it and holds less than half of each
-        piece (a shape in front of the pieces, not one around them). Pieces under ``PART_SHARE`` of what is joined (a
-        highlight) do not join."""
+        none of them inside another (a mask's holes are in it). A piece joins when the hull
+        of the joined pieces adds at most ``HIDDEN_ADDED`` of the pixels they hold, at most
+        ``HIDDEN_UNCOVERED`` of them on ``plain`` (the plain background) or on no mask, and
+        every other mask it covers lies at least ``HIDDEN_INSIDE`` inside it and holds less
+        than half of each piece (a shape in front of the pieces, not one around them).
+        Pieces under ``PART_SHARE`` of what is joined (a highlight) or ``JOIN_MIN_SHARE`` of
+        the canvas do not join."""
         from skimage.morphology import convex_hull_image
 
         if len(masks) < 2:
@@ -345,52 +387,67 @@ class LayerMasks(Stage):
         # A mask's own colour, not its holes': a jar's grey frame round its white panels.
         colours = [np.median(image[owner == k] if (owner == k).any() else image[m], axis=0) if a else None
                    for k, (m, a) in enumerate(zip(masks, areas))]
+        # Pieces to join are shapes of their own: a pattern's many small tiles are not, and
+        # each pair would cost a hull.
+        large = [not backdrop[k] and areas[k] >= JOIN_MIN_SHARE * plain.size for k in range(len(masks))]
+        corners = {k: _hull_points(masks[k]) for k in np.flatnonzero(large)}
+        boxes = {k: _box(masks[k]) for k in corners}
         joined: set[int] = set()
         result = []
         for seed in np.argsort(-areas, kind="stable"):
-            if seed in joined or not areas[seed] or backdrop[seed]:
+            if seed in joined or not large[seed]:
                 continue
             group = [int(seed)]
-            union = masks[seed].copy()
-            alike = [int(j) for j in np.argsort(-areas, kind="stable") if j != seed and j not in joined and areas[j]
-                     and not backdrop[j] and np.linalg.norm(colours[j] - colours[seed]) <= self.same_colour]
+            union, held = masks[seed].copy(), int(areas[seed])
+            alike = [int(j) for j in np.argsort(-areas, kind="stable") if j != seed and j not in joined and large[j]
+                     and np.linalg.norm(colours[j] - colours[seed]) <= self.same_colour]
             grown = True
             while grown:
                 grown = False
                 for j in alike:
-                    if j in group or areas[j] < PART_SHARE * np.count_nonzero(union) \
-                            or np.count_nonzero(masks[j] & union) >= 0.5 * min(areas[j], np.count_nonzero(union)):
+                    if j in group or areas[j] < PART_SHARE * held or (any(_meet(boxes[j], boxes[k]) for k in group)
+                                                                      and np.count_nonzero(masks[j] & union) >= 0.5 * min(areas[j], held)):
                         continue  # a highlight, a hole of the pieces or a mask round them: nothing cut apart
+                    # The hull of the pixel squares is larger than the raster hull by about
+                    # half its perimeter: less a whole perimeter, it is too large for sure.
+                    area, perimeter = _hull_size(np.concatenate([corners[k] for k in group + [j]]))
+                    if area - perimeter > (1 + HIDDEN_ADDED) * (held + areas[j]):
+                        continue  # most pairs end here, with no raster
                     candidate = union | masks[j]
-                    hull = convex_hull_image(candidate)
-                    if self._hides(hull, candidate, owner, masks, set(alike) | set(group), group + [j], plain):
+                    if self._hides(candidate, owner, masks, set(alike) | set(group), group + [j], plain):
                         group.append(j)
-                        union, grown = candidate, True
+                        union, held, grown = candidate, int(np.count_nonzero(candidate)), True
             if len(group) > 1:
                 joined.update(group)
                 result.append(convex_hull_image(union))
         return result
 
     @staticmethod
-    def _hides(hull: np.ndarray, pieces: np.ndarray, owner: np.ndarray, masks: np.ndarray, alike: set[int],
+    def _hides(pieces: np.ndarray, owner: np.ndarray, masks: np.ndarray, alike: set[int],
                group: list[int], plain: np.ndarray) -> bool:
-        """Whether ``hull`` completes ``pieces`` (the union of ``masks[group]``) behind shapes
-        in front of them (the rule of ``completions``; ``owner``: the smallest mask of each
-        pixel, -1 for none; ``plain``: the plain background's pixels)."""
+        """Whether the convex hull of ``pieces`` (the union of ``masks[group]``) completes
+        them behind shapes in front of them (the rule of ``completions``; ``owner``: the
+        smallest mask of each pixel, -1 for none; ``plain``: the plain background's pixels).
+        Worked out in the pieces' bounding box, which holds their hull."""
+        from skimage.morphology import convex_hull_image
+
+        rows, cols = np.flatnonzero(pieces.any(1)), np.flatnonzero(pieces.any(0))
+        box = np.s_[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]
+        hull, pieces = convex_hull_image(pieces[box]), pieces[box]
         gap = hull & ~pieces
         added = np.count_nonzero(gap)
         if added > HIDDEN_ADDED * np.count_nonzero(pieces):
             return False
         # The plain background counts as uncovered: hidden there would be a notch filled in
         # (a crescent's hull); the hull of anti-aliased pixels adds a few of it.
-        covering = np.where(plain[gap], -1, owner[gap])
+        covering = np.where(plain[box][gap], -1, owner[box][gap])
         if np.count_nonzero(covering < 0) > HIDDEN_UNCOVERED * added:
             return False
         hidden = [masks[k] for k in np.unique(covering[covering >= 0]) if k not in alike]
         # A mask holding half a piece or more lies around the pieces (a jar's frame round its
         # two panels, the holes filled), not in front of them.
-        return all(np.count_nonzero(hull & mask) >= HIDDEN_INSIDE * np.count_nonzero(mask)
-                   and all(np.count_nonzero(mask & masks[j]) < 0.5 * np.count_nonzero(masks[j]) for j in group)
+        return all(np.count_nonzero(hull & mask[box]) >= HIDDEN_INSIDE * np.count_nonzero(mask)
+                   and all(np.count_nonzero(mask[box] & masks[j][box]) < 0.5 * np.count_nonzero(masks[j]) for j in group)
                    for mask in hidden)
 
     def run(self, masks: dict, image: dict | None = None) -> dict:

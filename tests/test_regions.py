@@ -431,12 +431,13 @@ def test_a_face_cut_in_two_by_its_glasses_is_one_shape_behind_them():
 
 def test_pieces_of_one_colour_are_not_joined_across_a_shape_around_them_or_the_background():
     """Two yellow eyes in a blue face (the face lies around them, not in front of them), two
-    dark wheels apart on white (their hull would take the background between them) and a
-    jar's grey frame round its two white panels (the frame's mask holds them, and is mostly
-    their colour): no shape is joined."""
+    dark wheels apart on white (their hull would take the background between them), a jar's
+    grey frame round its two white panels (the frame's mask holds them, and is mostly their
+    colour) and two yellow squares either side of a pole from border to border (it lies
+    mostly outside their hull): no shape is joined."""
     image = np.ones((SIZE, SIZE, 3), np.float32)
     image[disc(40, 40, 30)] = (0.2, 0.3, 0.9)
-    image[disc(32, 28, 6) | disc(32, 52, 6)] = (1.0, 0.8, 0.3)
+    image[disc(32, 28, 9) | disc(32, 52, 9)] = (1.0, 0.8, 0.3)
     image[disc(100, 40, 14) | disc(100, 76, 14)] = (0.1, 0.1, 0.1)
     image[10:70, 80:122] = (0.8, 0.84, 0.87)
     image[14:66, 84:99] = image[14:66, 103:118] = (0.96, 0.97, 0.98)
@@ -446,3 +447,8 @@ def test_pieces_of_one_colour_are_not_joined_across_a_shape_around_them_or_the_b
     joined, layer = _joined(image, True)
     plain, plain_layer = _joined(image, False)
     assert len(joined) == len(plain) and np.array_equal(joined, plain) and np.array_equal(layer, plain_layer)
+    image = np.ones((SIZE, SIZE, 3), np.float32)
+    image[40:60, 30:60] = image[40:60, 68:98] = (1.0, 0.8, 0.3)
+    image[:, 60:68] = (0.1, 0.1, 0.1)
+    segments = load_masks(FlatSegmenter(min_area=100).run(image={"image": image}))
+    assert rule.completions(segments, image, plain_background(image, 0.1)) == []
