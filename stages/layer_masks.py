@@ -122,8 +122,11 @@ def _hull_points(mask: np.ndarray) -> np.ndarray:
     from scipy import ndimage
     from scipy.spatial import ConvexHull, QhullError
 
-    edge = mask & ~ndimage.binary_erosion(mask)
+    top, _, left, _ = box = _box(mask)
+    crop = mask[box[0]:box[1] + 1, box[2]:box[3] + 1]
+    edge = crop & ~ndimage.binary_erosion(crop)
     rows, cols = np.nonzero(edge)
+    rows, cols = rows + top, cols + left
     points = np.concatenate([np.stack([rows + dy, cols + dx], 1) for dy in (0, 1) for dx in (0, 1)]).astype(np.float64)
     try:
         return points[ConvexHull(points).vertices]
@@ -390,8 +393,8 @@ class LayerMasks(Stage):
         # Pieces to join are shapes of their own: a pattern's many small tiles are not, and
         # each pair would cost a hull.
         large = [not backdrop[k] and areas[k] >= JOIN_MIN_SHARE * plain.size for k in range(len(masks))]
-        corners = {k: _hull_points(masks[k]) for k in np.flatnonzero(large)}
-        boxes = {k: _box(masks[k]) for k in corners}
+        boxes = {k: _box(masks[k]) for k in np.flatnonzero(large)}
+        corners = {k: _hull_points(masks[k]) for k in boxes}
         joined: set[int] = set()
         result = []
         for seed in np.argsort(-areas, kind="stable"):
