@@ -50,7 +50,7 @@ most simplified level that a shape in front of them cuts apart (a face that the 
 glasses cuts into a forehead and a chin) become one shape completed behind it
 (``completions``): their convex hull, placed before the level's own masks, so that the
 pieces lie inside it with its colour and are dropped, and the shape in front goes a layer
-forward. The hull must add at most half what the pieces show, next to none of the plain
+forward. The hull must add at most half what the pieces show (``HIDDEN_ADDED``), next to none of the plain
 background, and only shapes lying mostly inside it that do not hold the pieces: two eyes of
 one colour are not joined across the face around them, two wheels not across the white
 between them, a jar's two panels not across the frame around them. Pieces under 1 % of
@@ -98,7 +98,7 @@ PIECE_SHARE = 0.05
 # the completed hull: the glasses across a face, not the face around two eyes.
 HIDDEN_INSIDE = 0.5
 # ... and the hull adds at most this share of the pieces' pixels (a face's forehead and chin
-# behind its glasses: 0.4; an ape's arms and head round its face and hands: more).
+# behind its glasses: 0.4; a tram's white roof and sill behind its red body: more).
 HIDDEN_ADDED = 0.5
 # Pieces under this share of the canvas are not joined: a pattern's tiles, not a cut shape.
 JOIN_MIN_SHARE = 0.01

@@ -433,8 +433,8 @@ def test_pieces_of_one_colour_are_not_joined_across_a_shape_around_them_or_the_b
     """Two yellow eyes in a blue face (the face lies around them, not in front of them), two
     dark wheels apart on white (their hull would take the background between them), a jar's
     grey frame round its two white panels (the frame's mask holds them, and is mostly their
-    colour) and two yellow squares either side of a pole from border to border (it lies
-    mostly outside their hull): no shape is joined."""
+    colour), two yellow squares either side of a pole from border to border (it lies
+    mostly outside their hull) and two dots at the ends of a long bar: no shape is joined."""
     image = np.ones((SIZE, SIZE, 3), np.float32)
     image[disc(40, 40, 30)] = (0.2, 0.3, 0.9)
     image[disc(32, 28, 9) | disc(32, 52, 9)] = (1.0, 0.8, 0.3)
@@ -450,5 +450,11 @@ def test_pieces_of_one_colour_are_not_joined_across_a_shape_around_them_or_the_b
     image = np.ones((SIZE, SIZE, 3), np.float32)
     image[40:60, 30:60] = image[40:60, 68:98] = (1.0, 0.8, 0.3)
     image[:, 60:68] = (0.1, 0.1, 0.1)
+    segments = load_masks(FlatSegmenter(min_area=100).run(image={"image": image}))
+    assert rule.completions(segments, image, plain_background(image, 0.1)) == []
+    # Two dots at the ends of a long bar: their hull would add more than three times what they show.
+    image = np.ones((SIZE, SIZE, 3), np.float32)
+    image[56:72, 24:104] = (0.1, 0.1, 0.1)
+    image[disc(64, 20, 8) | disc(64, 108, 8)] = (1.0, 0.8, 0.3)
     segments = load_masks(FlatSegmenter(min_area=100).run(image={"image": image}))
     assert rule.completions(segments, image, plain_background(image, 0.1)) == []
