@@ -50,11 +50,11 @@ most simplified level that a shape in front of them cuts apart (a face that the 
 glasses cuts into a forehead and a chin) become one shape completed behind it
 (``completions``): their convex hull, placed before the level's own masks, so that the
 pieces lie inside it with its colour and are dropped, and the shape in front goes a layer
-forward. The hull must add at most half what the pieces show (``HIDDEN_ADDED``), next to none of the plain
-background, and only shapes lying mostly inside it that do not hold the pieces: two eyes of
-one colour are not joined across the face around them, two wheels not across the white
-between them, a jar's two panels not across the frame around them. Pieces under 1 % of
-the canvas (a pattern's tiles) do not join.
+forward. The hull must add at most half what the pieces show (``HIDDEN_ADDED``), next to
+none of the plain background, and only shapes lying mostly inside it that do not hold the
+pieces: two eyes of one colour are not joined across the face around them, two wheels not
+across the white between them, a jar's two panels not across the frame around them.
+Pieces under 1 % of the canvas (a pattern's tiles) do not join.
 
 All placed masks are kept here; ``select_structure`` (used by the path initialisation)
 applies the structure budget, so that a sweep over ``num_paths`` reuses this stage.
@@ -100,11 +100,11 @@ HIDDEN_INSIDE = 0.5
 # ... and the hull adds at most this share of the pieces' pixels (a face's forehead and chin
 # behind its glasses: 0.4; a tram's white roof and sill behind its red body: more).
 HIDDEN_ADDED = 0.5
-# Pieces under this share of the canvas are not joined: a pattern's tiles, not a cut shape.
-JOIN_MIN_SHARE = 0.01
 # ... and the hull's pixels that no mask of the level covers (the crumbs between them) are at
 # most this share of what it adds.
 HIDDEN_UNCOVERED = 0.1
+# Pieces under this share of the canvas are not joined: a pattern's tiles, not a cut shape.
+JOIN_MIN_SHARE = 0.01
 
 
 def _pieces(mask: np.ndarray) -> list[np.ndarray]:
