@@ -116,45 +116,33 @@ def _pieces(mask: np.ndarray) -> list[np.ndarray]:
     return [labels == k + 1 for k in np.flatnonzero(sizes >= PIECE_SHARE * max(int(sizes.sum()), 1))]
 
 
-def _hull_points(mask: np.ndarray) -> np.ndarray:
-    """The corners (float (N, 2), row and column in px) of the convex hull of a boolean mask's
-    pixel squares."""
-    from scipy import ndimage
+def _convex_hull(points: np.ndarray):
+    """scipy's convex hull of ``points`` (float (N, 2)), or None when they lie on a line."""
     from scipy.spatial import ConvexHull, QhullError
 
-    top, _, left, _ = box = _box(mask)
-    crop = mask[box[0]:box[1] + 1, box[2]:box[3] + 1]
-    edge = crop & ~ndimage.binary_erosion(crop)
-    rows, cols = np.nonzero(edge)
-    rows, cols = rows + top, cols + left
-    points = np.concatenate([np.stack([rows + dy, cols + dx], 1) for dy in (0, 1) for dx in (0, 1)]).astype(np.float64)
     try:
-        return points[ConvexHull(points).vertices]
+        return ConvexHull(points)
     except (QhullError, ValueError):
-        return points
+        return None
 
 
-def _box(mask: np.ndarray) -> tuple[int, int, int, int]:
-    """The rows and columns a boolean mask spans: (top, bottom, left, right), inclusive."""
-    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
-    return int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1])
+def _hull_points(mask: BoxedMask) -> np.ndarray:
+    """The corners (float (N, 2), row and column in px) of the convex hull of a mask's pixel squares."""
+    from scipy import ndimage
 
-
-def _meet(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool:
-    """Whether two boxes (``_box``) share a pixel."""
-    return a[0] <= b[1] and b[0] <= a[1] and a[2] <= b[3] and b[2] <= a[3]
+    rows, cols = np.nonzero(mask.crop & ~ndimage.binary_erosion(mask.crop))
+    rows, cols = rows + mask.y0, cols + mask.x0
+    points = np.concatenate([np.stack([rows + dy, cols + dx], 1) for dy in (0, 1) for dx in (0, 1)]).astype(np.float64)
+    hull = _convex_hull(points)
+    return points if hull is None else points[hull.vertices]
 
 
 def _hull_size(points: np.ndarray) -> tuple[float, float]:
     """The area (px²) and perimeter (px) of the convex hull of ``points`` (float (N, 2)); 0, 0
     when they lie on a line."""
-    from scipy.spatial import ConvexHull, QhullError
-
-    try:
-        hull = ConvexHull(points)
-    except (QhullError, ValueError):
-        return 0.0, 0.0
-    return float(hull.volume), float(hull.area)  # in the plane, volume is the area, area the perimeter
+    hull = _convex_hull(points)
+    # In the plane scipy's volume is the area, and its area the perimeter.
+    return (0.0, 0.0) if hull is None else (float(hull.volume), float(hull.area))
 
 
 def inscribed_radius(mask: np.ndarray) -> float:
@@ -388,13 +376,15 @@ class LayerMasks(Stage):
             if not backdrop[k]:
                 owner[masks[k]] = k
         # A mask's own colour, not its holes': a jar's grey frame round its white panels.
-        colours = [np.median(image[owner == k] if (owner == k).any() else image[m], axis=0) if a else None
-                   for k, (m, a) in enumerate(zip(masks, areas))]
+        colours = []
+        for k, (mask, area) in enumerate(zip(masks, areas)):
+            own = owner == k
+            colours.append(np.median(image[own] if own.any() else image[mask], axis=0) if area else None)
         # Pieces to join are shapes of their own: a pattern's many small tiles are not, and
         # each pair would cost a hull.
         large = [not backdrop[k] and areas[k] >= JOIN_MIN_SHARE * plain.size for k in range(len(masks))]
-        boxes = {k: _box(masks[k]) for k in np.flatnonzero(large)}
-        corners = {k: _hull_points(masks[k]) for k in boxes}
+        boxed = {k: BoxedMask.of(masks[k]) for k in np.flatnonzero(large)}
+        corners = {k: _hull_points(box) for k, box in boxed.items()}
         joined: set[int] = set()
         result = []
         for seed in np.argsort(-areas, kind="stable"):
@@ -408,7 +398,7 @@ class LayerMasks(Stage):
             while grown:
                 grown = False
                 for j in alike:
-                    if j in group or areas[j] < PART_SHARE * held or (any(_meet(boxes[j], boxes[k]) for k in group)
+                    if j in group or areas[j] < PART_SHARE * held or (any(boxed[j].intersection(boxed[k]) for k in group)
                                                                       and np.count_nonzero(masks[j] & union) >= 0.5 * min(areas[j], held)):
                         continue  # a highlight, a hole of the pieces or a mask round them: nothing cut apart
                     # The hull of the pixel squares is larger than the raster hull by about
@@ -417,7 +407,7 @@ class LayerMasks(Stage):
                     if area - perimeter > (1 + HIDDEN_ADDED) * (held + areas[j]):
                         continue  # most pairs end here, with no raster
                     candidate = union | masks[j]
-                    if self._hides(candidate, owner, masks, set(alike) | set(group), group + [j], plain):
+                    if self._hides(candidate, owner, masks, areas, set(alike) | set(group), group + [j], plain):
                         group.append(j)
                         union, held, grown = candidate, int(np.count_nonzero(candidate)), True
             if len(group) > 1:
@@ -426,17 +416,18 @@ class LayerMasks(Stage):
         return result
 
     @staticmethod
-    def _hides(pieces: np.ndarray, owner: np.ndarray, masks: np.ndarray, alike: set[int],
+    def _hides(pieces: np.ndarray, owner: np.ndarray, masks: np.ndarray, areas: np.ndarray, alike: set[int],
                group: list[int], plain: np.ndarray) -> bool:
         """Whether the convex hull of ``pieces`` (the union of ``masks[group]``) completes
         them behind shapes in front of them (the rule of ``completions``; ``owner``: the
-        smallest mask of each pixel, -1 for none; ``plain``: the plain background's pixels).
-        Worked out in the pieces' bounding box, which holds their hull."""
+        smallest mask of each pixel, -1 for none; ``areas``: the masks' pixel counts;
+        ``plain``: the plain background's pixels). Worked out in the pieces' bounding box,
+        which holds their hull."""
         from skimage.morphology import convex_hull_image
 
-        rows, cols = np.flatnonzero(pieces.any(1)), np.flatnonzero(pieces.any(0))
-        box = np.s_[rows[0]:rows[-1] + 1, cols[0]:cols[-1] + 1]
-        hull, pieces = convex_hull_image(pieces[box]), pieces[box]
+        boxed = BoxedMask.of(pieces)
+        box = np.s_[boxed.y0:boxed.y0 + boxed.crop.shape[0], boxed.x0:boxed.x0 + boxed.crop.shape[1]]
+        hull, pieces = convex_hull_image(boxed.crop), boxed.crop
         gap = hull & ~pieces
         added = np.count_nonzero(gap)
         if added > HIDDEN_ADDED * np.count_nonzero(pieces):
@@ -446,12 +437,12 @@ class LayerMasks(Stage):
         covering = np.where(plain[box][gap], -1, owner[box][gap])
         if np.count_nonzero(covering < 0) > HIDDEN_UNCOVERED * added:
             return False
-        hidden = [masks[k] for k in np.unique(covering[covering >= 0]) if k not in alike]
+        hidden = [k for k in np.unique(covering[covering >= 0]) if k not in alike]
         # A mask holding half a piece or more lies around the pieces (a jar's frame round its
         # two panels, the holes filled), not in front of them.
-        return all(np.count_nonzero(hull & mask[box]) >= HIDDEN_INSIDE * np.count_nonzero(mask)
-                   and all(np.count_nonzero(mask[box] & masks[j][box]) < 0.5 * np.count_nonzero(masks[j]) for j in group)
-                   for mask in hidden)
+        return all(np.count_nonzero(hull & masks[k][box]) >= HIDDEN_INSIDE * areas[k]
+                   and all(np.count_nonzero(masks[k][box] & masks[j][box]) < 0.5 * areas[j] for j in group)
+                   for k in hidden)
 
     def run(self, masks: dict, image: dict | None = None) -> dict:
         stack = load_masks(masks)
