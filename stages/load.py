@@ -13,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
-import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -24,7 +23,7 @@ from PIL import Image, ImageOps, UnidentifiedImageError
 from pipeline import Stage, UserError
 from pipeline.hashing import hash_array
 from stages.images import save_png
-from stages.objects import SVG_SUFFIXES, rasterise, read_svg
+from stages.objects import SVG_SUFFIXES, fill_view_box, rasterise, read_svg, svg_size
 
 log = logging.getLogger(__name__)
 
@@ -35,9 +34,6 @@ MAX_CANVAS = 4096
 # filter): its edges then cover pixels by their area. Drawn by resvg at the canvas size, the
 # structure drew 8 of the 12 vector images worse (none better).
 SVG_SUPERSAMPLE = 2
-# CSS pixels per unit, for an SVG's width and height; resvg's default size when it has neither.
-CSS_UNITS = {"": 1.0, "px": 1.0, "pt": 4 / 3, "pc": 16.0, "mm": 96 / 25.4, "cm": 96 / 2.54, "in": 96.0}
-DEFAULT_SVG_SIZE = 100.0
 # An input with at least this share of clear pixels (alpha under a half) is transparent:
 # transparency shapes its picture, and its SVG leaves the background undrawn.
 CLEAR_SHARE = 0.01
@@ -122,41 +118,6 @@ def _read_raster(path: Path) -> np.ndarray:
         raise UserError(f"input {str(path)!r} is damaged or truncated ({error})") from error
 
 
-def _svg_length(value: str | None) -> float | None:
-    """A positive SVG length in CSS pixels; None for a missing, relative (%, em) or bad one."""
-    match = re.fullmatch(r"\s*([0-9.eE+-]+)\s*([a-z]*)\s*", value or "")
-    if not match or match[2] not in CSS_UNITS:
-        return None
-    try:
-        number = float(match[1])
-    except ValueError:
-        return None
-    return number * CSS_UNITS[match[2]] if math.isfinite(number) and number > 0 else None
-
-
-def _view_box_size(root: ET.Element) -> tuple[float, float] | None:
-    """(width, height) of a parsed SVG's viewBox; None without a usable one."""
-    try:
-        box = [float(v) for v in re.split(r"[\s,]+", root.get("viewBox", "").strip())]
-    except ValueError:
-        return None
-    return (box[2], box[3]) if len(box) == 4 and all(math.isfinite(v) and v > 0 for v in box[2:]) else None
-
-
-def svg_size(root: ET.Element) -> tuple[float, float]:
-    """(width, height) in CSS pixels of a parsed SVG: its ``width`` and ``height``, the one
-    missing taken from the viewBox's aspect, both missing the viewBox's own size."""
-    box_size = _view_box_size(root)
-    width, height = _svg_length(root.get("width")), _svg_length(root.get("height"))
-    if width is None and height is None:
-        return box_size or (DEFAULT_SVG_SIZE, DEFAULT_SVG_SIZE)
-    if width is None:
-        return (height * box_size[0] / box_size[1] if box_size else height), height
-    if height is None:
-        return width, (width * box_size[1] / box_size[0] if box_size else width)
-    return width, height
-
-
 def _read_svg(path: Path, size: int | None) -> tuple[np.ndarray, tuple[int, int]]:
     """Float64 RGBA (H, W, 4) in [0, 1] of an SVG file drawn by resvg with its long side
     ``SVG_SUPERSAMPLE`` x ``size`` px (its own size when None), and its own (height, width)
@@ -164,10 +125,7 @@ def _read_svg(path: Path, size: int | None) -> tuple[np.ndarray, tuple[int, int]
     root = read_svg(path)[1]
     width, height = svg_size(root)
     own = max(1, round(height)), max(1, round(width))
-    box = _view_box_size(root)
-    if box is None:  # without one, a larger canvas would show the drawing at its own scale
-        box = width, height
-        root.set("viewBox", f"0 0 {width:g} {height:g}")
+    box = fill_view_box(root)
     if abs(box[0] * height / (box[1] * width) - 1.0) < 0.01:
         # The viewBox fills the SVG's own frame: stretch it onto the canvas, whose rounding to
         # whole pixels would otherwise leave a sub-pixel strip clear. A viewBox of another

@@ -17,6 +17,8 @@ import gzip
 import hashlib
 import io
 import logging
+import math
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -30,6 +32,9 @@ log = logging.getLogger(__name__)
 SVG_SUFFIXES = (".svg", ".svgz")  # .svgz: gzip-compressed, as Inkscape saves it
 DRAWN = {"path", "rect", "circle", "ellipse", "line", "polyline", "polygon", "g", "use", "image", "text", "a", "switch"}
 MARK = "data-layervec-object"
+# CSS pixels per unit, for an SVG's width and height; resvg's default size when it has neither.
+CSS_UNITS = {"": 1.0, "px": 1.0, "pt": 4 / 3, "pc": 16.0, "mm": 96 / 25.4, "cm": 96 / 2.54, "in": 96.0}
+DEFAULT_SVG_SIZE = 100.0
 
 
 def _local(tag) -> str:
@@ -74,6 +79,53 @@ def read_svg(path: Path, what: str = "input") -> tuple[str, ET.Element]:
     return text, root
 
 
+def _svg_length(value: str | None) -> float | None:
+    """A positive SVG length in CSS pixels; None for a missing, relative (%, em) or bad one."""
+    match = re.fullmatch(r"\s*([0-9.eE+-]+)\s*([a-z]*)\s*", value or "")
+    if not match or match[2] not in CSS_UNITS:
+        return None
+    try:
+        number = float(match[1])
+    except ValueError:
+        return None
+    return number * CSS_UNITS[match[2]] if math.isfinite(number) and number > 0 else None
+
+
+def _view_box_size(root: ET.Element) -> tuple[float, float] | None:
+    """(width, height) of a parsed SVG's viewBox; None without a usable one."""
+    try:
+        box = [float(v) for v in re.split(r"[\s,]+", root.get("viewBox", "").strip())]
+    except ValueError:
+        return None
+    return (box[2], box[3]) if len(box) == 4 and all(math.isfinite(v) and v > 0 for v in box[2:]) else None
+
+
+def svg_size(root: ET.Element) -> tuple[float, float]:
+    """(width, height) in CSS pixels of a parsed SVG: its ``width`` and ``height``, the one
+    missing taken from the viewBox's aspect, both missing the viewBox's own size."""
+    box_size = _view_box_size(root)
+    width, height = _svg_length(root.get("width")), _svg_length(root.get("height"))
+    if width is None and height is None:
+        return box_size or (DEFAULT_SVG_SIZE, DEFAULT_SVG_SIZE)
+    if width is None:
+        return (height * box_size[0] / box_size[1] if box_size else height), height
+    if height is None:
+        return width, (width * box_size[1] / box_size[0] if box_size else width)
+    return width, height
+
+
+def fill_view_box(root: ET.Element) -> tuple[float, float]:
+    """The (width, height) of a parsed SVG's viewBox, giving it one first where it has none:
+    the document's own size (``svg_size``), which is what its user units span without one.
+    Drawn at another size, a document without a viewBox would show at its own scale, cut
+    off or in a corner, not fitted (Inkscape's and Illustrator's files often have none)."""
+    box = _view_box_size(root)
+    if box is None:
+        box = svg_size(root)
+        root.set("viewBox", f"0 0 {box[0]:g} {box[1]:g}")
+    return box
+
+
 def rasterise(svg_text: str, width: int | None = None, height: int | None = None) -> np.ndarray:
     """RGBA in [0, 1] (H, W, 4), not premultiplied, of an SVG rendered by resvg at its own
     width and height, or at ``width`` x ``height`` pixels (its viewBox drawn onto them)."""
@@ -84,6 +136,7 @@ def rasterise(svg_text: str, width: int | None = None, height: int | None = None
         # The document's own size, not resvg's: resvg keeps the aspect ratio of a size it
         # is given, and a viewBox of 64 x 38.4 at 64 px wide would come out 39 rows high.
         root = ET.fromstring(svg_text)
+        fill_view_box(root)
         root.set("width", str(int(width)))
         root.set("height", str(int(height)))
         svg_text = ET.tostring(root, encoding="unicode")
@@ -114,11 +167,10 @@ def object_masks(svg_text: str, width: int, height: int) -> np.ndarray:
         raise UserError("the source SVG has no drawn element to take as an object")
     for index, element in enumerate(objects):
         element.set(MARK, str(index))
+    fill_view_box(root)
     root.set("width", str(width))
     root.set("height", str(height))
     root.set("preserveAspectRatio", "none")
-    if "viewBox" not in root.attrib:
-        raise UserError("the source SVG has no viewBox; its objects cannot be placed on the canvas")
     masks = []
     for index in range(len(objects)):
         alone = copy.deepcopy(root)
