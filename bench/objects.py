@@ -245,4 +245,10 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from pipeline import UserError
+
+    try:
+        main()
+    except UserError as error:  # an image or override the pipeline refuses: one line, as the CLI says it
+        print(f"error: {error}", file=sys.stderr)
+        sys.exit(2)

@@ -2,7 +2,8 @@
 
 An image rendered from an SVG (an emoji, a clipart drawing) knows its objects: each
 top-level element of the source (descending through a group that is the only drawn
-element, as Inkscape's single layer is) is one object. Each is rasterised alone on the
+element, as Inkscape's single layer is, or a lone ``<switch>``, as Illustrator's export
+wraps its drawing) is one object. Each is rasterised alone on the
 canvas, with every ancestor's transform and style kept, by resvg.
 
 Output artifact, the layout of ``stages.segment`` plus what only true objects have:
@@ -48,8 +49,11 @@ def _drawn_children(element) -> list:
 def object_elements(root) -> list:
     """The elements of a parsed SVG that are its objects, in document order."""
     objects = _drawn_children(root)
-    while len(objects) == 1 and _local(objects[0].tag) == "g" and _drawn_children(objects[0]):
-        objects = _drawn_children(objects[0])
+    while len(objects) == 1 and _local(objects[0].tag) in ("g", "switch") and _drawn_children(objects[0]):
+        inner = _drawn_children(objects[0])
+        # A switch draws only the first child a viewer supports: Illustrator wraps its whole
+        # drawing in one, after a foreignObject of its own data.
+        objects = inner[:1] if _local(objects[0].tag) == "switch" else inner
     return objects
 
 
@@ -195,7 +199,7 @@ class SvgObjects(Stage):
     """The objects of ``source`` (an SVG file; null: the ``.svg`` beside ``image``, the
     input's path) as reference masks on the loaded canvas."""
 
-    VERSION = 1
+    VERSION = 2  # 2: a lone <switch> opened
     LIBRARIES = ("resvg-py", "numpy")
     UNKEYED = ("source", "image")  # the SVG's content enters the key, not where it lies
 

@@ -66,6 +66,11 @@ def test_a_single_group_is_opened_a_group_among_others_is_one_object_and_the_can
     masks = object_masks(paired, 64, 64)
     assert len(masks) == 2 and masks[1].sum() > object_masks(SOURCE, 64, 64)[1].sum()
     assert object_masks(SOURCE, 64, 32).shape == (3, 32, 64)
+    # Illustrator's export: the drawing in a group inside a switch, after its private data.
+    switched = (f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 40 40"><switch>'
+                f'<foreignObject requiredExtensions="http://ns.adobe.com/AdobeIllustrator/10.0/" width="1" height="1"/>'
+                f'<g>{body}</g></switch></svg>')
+    np.testing.assert_array_equal(object_masks(switched, 64, 64), object_masks(SOURCE, 64, 64))
 
 
 
