@@ -155,7 +155,7 @@ def inscribed_radius(mask: np.ndarray) -> float:
 
 
 class LayerMasks(Stage):
-    VERSION = 14  # 14: join_hidden
+    VERSION = 15  # 14: join_hidden; 15: a piece is told by the colour it shows
     LIBRARIES = ("numpy", "scipy")
 
     def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5,
@@ -235,14 +235,15 @@ class LayerMasks(Stage):
                 in_front |= kept[k]
         return colours
 
-    def pieces(self, kept: list[np.ndarray], colours: list[np.ndarray], container: list[int],
-               image: np.ndarray) -> set[int]:
+    def pieces(self, kept: list[np.ndarray], colours: list[np.ndarray], container: list[int]) -> set[int]:
         """The placed masks that are pieces of their container (``kept``: the placed masks back
         to front, ``colours``: what each shows (``shown_colours``), ``container[k]``: the index
         of the front-most mask mask k lies inside, -1 for none): within it (``PIECE_INSIDE``
-        of their area), with the median of ``image`` over the mask within ``same_colour`` of
-        the colour the container shows (so a sheep's stray curls, the wool's colour in front
-        of a silhouette that shows its outline, are parts, not pieces)."""
+        of their area), showing a colour within ``same_colour`` of the colour the container
+        shows (so a sheep's stray curls, the wool's colour in front of a silhouette that
+        shows its outline, are parts, not pieces). What the mask shows, not its own median:
+        flat masks have their holes filled, and a white envelope drawn on a black sign is
+        mostly the black triangles inside it."""
         found = set()
         for k, outer in enumerate(container):
             if outer < 0:
@@ -250,7 +251,7 @@ class LayerMasks(Stage):
             mask = kept[k]
             if np.count_nonzero(mask & kept[outer]) < PIECE_INSIDE * np.count_nonzero(mask):
                 continue
-            if np.linalg.norm(np.median(image[mask], axis=0) - colours[outer]) <= self.same_colour:
+            if np.linalg.norm(colours[k] - colours[outer]) <= self.same_colour:
                 found.add(k)
         return found
 
@@ -512,7 +513,7 @@ class LayerMasks(Stage):
             placed_masks = [stack[index] for _, index in order]
             container = [position.get(inside_of[index], -1) for _, index in order]
             colours = self.shown_colours(placed_masks, [layer for layer, _ in order], image["image"])
-            drop = self.pieces(placed_masks, colours, container, image["image"])
+            drop = self.pieces(placed_masks, colours, container)
             if rim:
                 for k, owner in self.rims(placed_masks, colours, image["image"], rim, drop).items():
                     stack[order[owner][1]] |= stack[order[k][1]]

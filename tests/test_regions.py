@@ -411,6 +411,21 @@ def _best_iou(masks: np.ndarray, shape: np.ndarray) -> tuple[float, int]:
     return float(max(scores)), int(np.argmax(scores)) + 1
 
 
+def test_a_white_frame_on_a_black_sign_is_a_layer_though_what_it_encloses_is_black():
+    """A sign: a black square on white, a white frame on it, a black panel inside the frame.
+    The frame's mask (holes filled) is mostly the black panel; it is told from a piece of the
+    square by the white it shows, not by its own median, and stays a layer between the two."""
+    image = np.ones((SIZE, SIZE, 3), np.float32)
+    sign, frame, panel = [(yy >= a) & (yy < b) & (xx >= a) & (xx < b) for a, b in ((16, 112), (32, 96), (40, 88))]
+    image[sign] = 0.0
+    image[frame] = 1.0
+    image[panel] = 0.0
+    masks, layer = _joined(image, True)
+    scores = [_best_iou(masks, shape) for shape in (sign, frame, panel)]
+    assert all(score > 0.95 for score, _ in scores)
+    assert layer[scores[0][1]] < layer[scores[1][1]] < layer[scores[2][1]]
+
+
 def test_a_face_cut_in_two_by_its_glasses_is_one_shape_behind_them():
     """A yellow face filling an emoji's canvas with a dark band across it, from border to
     border: the face shows as two pieces, which join into one disc behind the band (the face
