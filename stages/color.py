@@ -74,7 +74,11 @@ def fit_fills(scene: Scene, image: np.ndarray, iterations: int, lr: float) -> No
 class ColourFit(Stage):
     LIBRARIES = ("torch", "numpy", "opencv-contrib-python-headless")
 
-    def fit(self, scene: Scene, image: np.ndarray, quantised: np.ndarray, labels: np.ndarray, palette: np.ndarray) -> None:
+    def fit(self, scene: Scene, image: np.ndarray, quantised: np.ndarray, labels: np.ndarray, palette: np.ndarray,
+            alpha: np.ndarray | None = None) -> None:
+        """Set the fills of ``scene``'s paths from ``image`` ((H, W, 3) in [0, 1]), its
+        ``quantised`` colours (``labels`` into ``palette``) and a transparent input's
+        ``alpha`` ((H, W) in [0, 1], None for an opaque one)."""
         raise NotImplementedError
 
     def __init__(self, k: int = 80, seed: int = 0, svg: dict | None = None):
@@ -94,7 +98,7 @@ class ColourFit(Stage):
         labels, palette = quantise(picture, self.k, self.seed)
         quantised = palette[labels].astype(np.float32)
         if len(scene):
-            self.fit(scene, picture, quantised, labels, palette)
+            self.fit(scene, picture, quantised, labels, palette, image.get("alpha"))
         scene.freeze()
         upto = np.stack([r.numpy() for r in render_layers(scene)]).astype(np.float32)
         return {**scene.to_arrays(), "quantised": quantised, "structure.svg": self.writer.write(scene, image)[0],
@@ -137,7 +141,7 @@ class DominantColour(ColourFit):
         self.flat_min_visible = None if flat_min_visible is None else float(flat_min_visible)
         self.plain_background = None if plain_background is None else float(plain_background)
 
-    def fit(self, scene, image, quantised, labels, palette):
+    def fit(self, scene, image, quantised, labels, palette, alpha=None):
         import torch
 
         from vector.raster import scene_masks
@@ -150,7 +154,7 @@ class DominantColour(ColourFit):
         if self.plain_background is not None:
             from stages.images import plain_background
 
-            plain = plain_background(image, self.plain_background)
+            plain = plain_background(image, self.plain_background, alpha=alpha)
         covered_in_front = np.zeros(drawn.shape[1:], bool)
         for k in range(len(scene) - 1, -1, -1):
             visible = drawn[k] & ~covered_in_front
@@ -180,5 +184,5 @@ class MseColour(ColourFit):
             raise UserError("color.iterations must be >= 0 and color.lr > 0")
         self.iterations, self.lr = int(iterations), float(lr)
 
-    def fit(self, scene, image, quantised, labels, palette):
+    def fit(self, scene, image, quantised, labels, palette, alpha=None):
         fit_fills(scene, image, self.iterations, self.lr)

@@ -128,15 +128,17 @@ def lod_figures(renders: dict[str, np.ndarray], target: np.ndarray) -> dict:
     return figures
 
 
-def background_repaints(scene, masks: np.ndarray, target: np.ndarray, tolerance: float = 0.1) -> int | None:
+def background_repaints(scene, masks: np.ndarray, target: np.ndarray, tolerance: float = 0.1,
+                        alpha: np.ndarray | None = None) -> int | None:
     """How many paths redraw the plain background in front of the background layer: paths
     of the background's colour (RGB distance <= ``tolerance``) with at least half their
     coverage (``masks``, boolean (P, H, W)) on the input's plain background (the border's
-    colour connected to the border). A first path covering the whole canvas is the
-    background drawn as a path, not a repaint. None when the input has no plain background."""
+    colour connected to the border; ``alpha``: a transparent input's, as for
+    ``plain_background``). A first path covering the whole canvas is the background drawn
+    as a path, not a repaint. None when the input has no plain background."""
     from stages.images import draws_background_again, plain_background
 
-    plain = plain_background(target, tolerance)
+    plain = plain_background(target, tolerance, alpha=alpha)
     if not plain.any():
         return None
     first = 1 if len(scene) and masks[0].all() else 0
@@ -306,7 +308,7 @@ class Evaluate(Stage):
         solid = [s for s in (vector_compactness(drawn[~speck], objects, self.vec_inside, self.vec_touch)
                              if chosen else []) if s == s]
         figures["vec_without_specks"] = round(float(np.mean(solid)), 4) if solid else None
-        figures["background_repaints"] = background_repaints(scene, drawn, target)
+        figures["background_repaints"] = background_repaints(scene, drawn, target, alpha=image.get("alpha"))
         renders = lod_renders(scene, background, rule)
         figures.update(lod_figures(renders, target))
         # The renders travel as 8-bit images for the run folder's strip (report()).

@@ -63,7 +63,8 @@ def total_variation(image: np.ndarray) -> float:
 SAME_SHADE = 0.04
 
 
-def plain_background(image: np.ndarray, tolerance: float, min_border_share: float = 0.5) -> np.ndarray:
+def plain_background(image: np.ndarray, tolerance: float, min_border_share: float = 0.5,
+                     alpha: np.ndarray | None = None) -> np.ndarray:
     """The plain background of an (H, W, 3) image in [0, 1], boolean (H, W): the pixels
     4-connected to the canvas border through pixels within ``tolerance`` (RGB distance) of
     the background's colour, but for flat patches of another colour (at least 3 x 3 px of
@@ -71,10 +72,19 @@ def plain_background(image: np.ndarray, tolerance: float, min_border_share: floa
     corners share a colour (within ``SAME_SHADE``), that is the background's colour;
     otherwise the border's commonest colour is, and the plain background is empty when that
     colour holds less than ``min_border_share`` of the border pixels (a photo whose objects
-    run off the edges)."""
+    run off the edges).
+
+    ``alpha`` ((H, W) in [0, 1], a transparent input's: ``stages.load``): the plain
+    background is then its clear pixels (alpha under a half) 4-connected to the border,
+    whatever their colour. An opaque shape of the background's colour along the border (a
+    white dress at an emoji's bottom edge) is an object: as background it was never drawn,
+    and the transparent SVG showed whatever it was placed on there."""
     from scipy import ndimage
 
     from stages.segment import colour_codes, is_flat
+
+    if alpha is not None:
+        return _border_connected(alpha < 0.5)
 
     frame = np.concatenate([image[0], image[-1], image[1:-1, 0], image[1:-1, -1]])
     corners = image[[0, 0, -1, -1], [0, -1, 0, -1]].astype(np.float64)
@@ -99,7 +109,14 @@ def plain_background(image: np.ndarray, tolerance: float, min_border_share: floa
         close &= ~ndimage.binary_dilation(centres, np.ones((3, 3), bool))
     if close[0].sum() + close[-1].sum() + close[1:-1, 0].sum() + close[1:-1, -1].sum() < min_border_share * len(frame):
         return np.zeros(image.shape[:2], bool)
-    labels, _ = ndimage.label(close)
+    return _border_connected(close)
+
+
+def _border_connected(mask: np.ndarray) -> np.ndarray:
+    """The pixels of boolean (H, W) ``mask`` 4-connected through it to the canvas border."""
+    from scipy import ndimage
+
+    labels, _ = ndimage.label(mask)
     border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
     return np.isin(labels, border[border > 0])
 

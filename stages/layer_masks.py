@@ -453,7 +453,7 @@ class LayerMasks(Stage):
         if self.plain_background is not None and image is not None:
             from stages.images import plain_background
 
-            plain = plain_background(image["image"], self.plain_background)
+            plain = plain_background(image["image"], self.plain_background, alpha=image.get("alpha"))
         if self.join_hidden and self.same_colour is not None and image is not None and len(stack) \
                 and is_flat(image["image"]):
             coarsest = levels == levels[0]

@@ -204,9 +204,12 @@ class LoadImage(Stage):
     """Decode ``path`` and fit it to a canvas whose long side is ``size`` pixels.
 
     The artifact's ``clear`` is the share of the input's pixels that are transparent
-    (alpha under a half): the export leaves such a picture's background undrawn."""
+    (alpha under a half): the export leaves such a picture's background undrawn. Where that
+    is at least ``CLEAR_SHARE``, ``alpha`` is the input's alpha fitted to the canvas,
+    float32 (H, W) in [0, 1]: what is background there is what is clear
+    (``stages.images.plain_background``), not what has the background's colour."""
 
-    VERSION = 2
+    VERSION = 3  # 3: alpha
     LIBRARIES = ("pillow", "opencv-contrib-python-headless")
     UNKEYED = ("path",)
 
@@ -233,8 +236,11 @@ class LoadImage(Stage):
 
     def run(self) -> dict:
         pixels, alpha, own = self._decode()
-        return {"image": fit_canvas(pixels, self.size), "source_shape": list(own),
-                "clear": round(float(np.mean(alpha < 0.5)), 6)}
+        artifact = {"image": fit_canvas(pixels, self.size), "source_shape": list(own),
+                    "clear": round(float(np.mean(alpha < 0.5)), 6)}
+        if artifact["clear"] >= CLEAR_SHARE:
+            artifact["alpha"] = fit_canvas(alpha, self.size)
+        return artifact
 
     def report(self, artifact: dict, run_dir: Path) -> dict:
         save_png(artifact["image"], run_dir / "input.png")

@@ -724,7 +724,7 @@ class VisualRefinement(Stage):
         if self.plain_background is not None:
             from stages.images import plain_background
 
-            plain = plain_background(picture, self.plain_background)
+            plain = plain_background(picture, self.plain_background, alpha=image.get("alpha"))
             self._plain = plain if plain.any() else None
             self._plain_colour = picture[plain].mean(0) if plain.any() else None
         # The error is taken against the quantised input where the colour stage made one.

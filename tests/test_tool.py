@@ -358,6 +358,19 @@ def test_a_transparent_input_gives_an_svg_whose_background_is_left_undrawn(tmp_p
     assert clear.metrics["mse"] == kept.metrics["mse"] == opaque.metrics["mse"]
     assert abs(clear.metrics["svg_mse"] - kept.metrics["svg_mse"]) < 1e-4
 
+    # An opaque white shape along the border of a clear canvas (a white dress between the
+    # two sides of a grey veil) is drawn, though it has the colour of the background it is
+    # composited over: over blue it stays white.
+    from stages.objects import draw_svg
+
+    dressed = np.zeros((32, 32, 4), np.uint8)
+    dressed[6:26, 6:26] = (200, 40, 40, 255)
+    dressed[25:, 2:30] = (128, 128, 128, 255)
+    dressed[26:, 6:26] = (255, 255, 255, 255)
+    result = layervec.vectorize(dressed, **{**settings, "num_paths": 12})
+    over_blue = draw_svg(result.svg, 32, 32, (0.2, 0.4, 0.8))
+    assert "<rect" not in result.svg and over_blue[27:, 8:24].min() > 0.8
+
     # A white shape on a clear canvas, composited over black: the SVG leaves the black out
     # and is judged over it, as the input was.
     white = rgba.copy()
