@@ -74,17 +74,15 @@ def plain_background(image: np.ndarray, tolerance: float, min_border_share: floa
     colour holds less than ``min_border_share`` of the border pixels (a photo whose objects
     run off the edges).
 
-    ``alpha`` ((H, W) in [0, 1], a transparent input's: ``stages.load``): the plain
-    background is then its clear pixels (alpha under a half) 4-connected to the border,
-    whatever their colour. An opaque shape of the background's colour along the border (a
-    white dress at an emoji's bottom edge) is an object: as background it was never drawn,
-    and the transparent SVG showed whatever it was placed on there."""
+    ``alpha`` ((H, W) in [0, 1], a transparent input's: ``stages.load``): only its clear
+    pixels (alpha under a half) can be background. An opaque shape of the background's
+    colour along the border (a white dress at an emoji's bottom edge) is an object: as
+    background it was never drawn, and the transparent SVG showed whatever it was placed
+    on there. A clear pixel of another colour (the fringe of a dark outline, composited
+    over white) stays out of it as before: Stage II mends it."""
     from scipy import ndimage
 
     from stages.segment import colour_codes, is_flat
-
-    if alpha is not None:
-        return _border_connected(alpha < 0.5)
 
     frame = np.concatenate([image[0], image[-1], image[1:-1, 0], image[1:-1, -1]])
     corners = image[[0, 0, -1, -1], [0, -1, 0, -1]].astype(np.float64)
@@ -107,6 +105,8 @@ def plain_background(image: np.ndarray, tolerance: float, min_border_share: floa
         colour = colour_codes(image)
         centres = shades & (ndimage.maximum_filter(colour, 3) == ndimage.minimum_filter(colour, 3))
         close &= ~ndimage.binary_dilation(centres, np.ones((3, 3), bool))
+    if alpha is not None:
+        close &= alpha < 0.5
     if close[0].sum() + close[-1].sum() + close[1:-1, 0].sum() + close[1:-1, -1].sum() < min_border_share * len(frame):
         return np.zeros(image.shape[:2], bool)
     return _border_connected(close)

@@ -130,15 +130,18 @@ def test_plain_background_is_the_border_colour_connected_to_the_border():
 def test_on_a_transparent_input_the_background_is_what_is_clear_and_reaches_the_border():
     """A face on a clear canvas with an opaque white dress along the bottom edge, all
     composited over white: by colour the dress is background, by alpha an object."""
-    image, alpha = face_image(), np.zeros((SIZE, SIZE), np.float32)
-    alpha[disc(50, 50, 36)] = 1.0
+    image = face_image()
+    alpha = (np.abs(image - 1.0).max(-1) > 0).astype(np.float32)  # what is drawn is opaque
     dress = (yy >= 90) & (xx >= 30) & (xx < 98)
     image[dress], alpha[dress] = 1.0, 1.0
-    alpha[disc(50, 50, 3)] = 0.0                   # a clear hole inside the face, not reaching the border
-    image[disc(50, 50, 3)] = 1.0
+    image[disc(50, 50, 3)], alpha[disc(50, 50, 3)] = 1.0, 0.0  # a clear hole in the face, away from the border
+    fringe = disc(50, 50, 37) & ~disc(50, 50, 36)  # clear, but tinted by the face: a ramp Stage II mends
+    image[fringe], alpha[fringe] = (0.97, 0.85, 0.5), 0.3
     by_colour, by_alpha = plain_background(image, 0.1), plain_background(image, 0.1, alpha=alpha)
     assert by_colour[dress].all() and not by_alpha[dress].any()
-    assert by_alpha[alpha < 0.5].mean() > 0.99 and not by_alpha[50, 50] and not by_alpha[alpha >= 0.5].any()
+    white_clear = (alpha < 0.5) & (np.abs(image - 1.0).max(-1) == 0) & ~disc(50, 50, 3)
+    assert by_alpha[white_clear].all() and not by_alpha[50, 50] and not by_alpha[alpha >= 0.5].any()
+    assert not by_alpha[fringe].any() and not by_colour[fringe].any()
 
 
 def test_a_pale_flat_shape_on_white_is_not_background():
