@@ -11,9 +11,10 @@
 For each image and method it runs the method with ``evaluation/segmenter=svg`` (the image's
 own SVG objects) and prints one row per run and the means per method: MSE, ``zoom_mse``
 (the SVG against its source, both drawn at 4x the canvas: edges and specks the canvas'
-pixels hide), VeC against the objects, one-click selection (edit_iou, select_iou,
-select_precision), the first 25 % of the paths and the structure alone (lod), background
-repaints, specks (paths drawn on fewer than 4 px at 256), paths and seconds. Then the
+pixels hide), ``page_mse`` (the two drawn over a blue page instead of white: a
+transparent source's background left out, its white parts drawn), VeC against the
+objects, one-click selection (edit_iou, select_iou, select_precision), the first 25 % of
+the paths and the structure alone (lod), background repaints, specks (paths drawn on fewer than 4 px at 256), paths and seconds. Then the
 issue's targets, each with the figure it compares. Run folders go under ``--out``; the
 cache is the usual one, so a second call only re-reports.
 
@@ -45,9 +46,10 @@ METHODS = {
     "vtracer": ["method=vtracer"],
     "vtracer_compact": ["method=vtracer", "baselines.vtracer.filter_speckle=16", "baselines.vtracer.layer_difference=32"],
 }
-FIGURES = ["mse", "svg_mse", "zoom_mse", "vec", "vec_without_specks", "edit_iou", "select_iou", "select_precision", "lod_mse_25", "lod_mse_50", "structure_mse",
+FIGURES = ["mse", "svg_mse", "zoom_mse", "page_mse", "vec", "vec_without_specks", "edit_iou", "select_iou", "select_precision", "lod_mse_25", "lod_mse_50", "structure_mse",
            "background_repaints", "specks", "num_paths"]
 ZOOM = 4  # zoom_mse: the SVG and its source drawn at this many times the canvas
+PAGE = (0.2, 0.4, 0.8)  # page_mse: the SVG and its source drawn over a page of this colour
 
 
 def vector_images(folder: Path) -> dict[str, Path]:
@@ -82,6 +84,18 @@ def zoom_mse(svg_text: str, source_text: str, width: int, height: int, factor: i
 
     size = factor * width, factor * height
     return round(mse(draw_svg(svg_text, *size), draw_svg(source_text, *size)), 7)
+
+
+def page_mse(svg_text: str, source_text: str, width: int, height: int, page=PAGE) -> float:
+    """MSE of an SVG of a ``width`` x ``height`` px canvas against its source SVG, both drawn
+    by resvg over a page of colour ``page`` (RGB in [0, 1]) instead of white: what a
+    transparent source's SVG shows placed on a coloured page, where a shape of the
+    background's colour left undrawn lets the page through and a background drawn
+    opaque hides it."""
+    from stages.evaluate import mse
+    from stages.objects import draw_svg
+
+    return round(mse(draw_svg(svg_text, width, height, page), draw_svg(source_text, width, height, page)), 7)
 
 
 def mean(values) -> float | None:
@@ -149,6 +163,7 @@ def main() -> None:
                     source = (folder / f"{name}.svg").read_text(encoding="utf-8")
                     size = metrics["canvas"]["width"], metrics["canvas"]["height"]
                     metrics["zoom_mse"] = zoom_mse(svg, source, *size)
+                    metrics["page_mse"] = page_mse(svg, source, *size)
                     for reference in args.references:
                         other = compose([*overrides, f"evaluation/segmenter={reference}"])
                         vec_against[(reference, method, paths, seed, name)] = execute(
