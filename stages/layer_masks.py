@@ -368,12 +368,13 @@ class LayerMasks(Stage):
         if len(masks) < 2:
             return []
         areas = masks.reshape(len(masks), -1).sum(1)
+        by_size = np.argsort(-areas, kind="stable")
         # Each pixel's smallest mask (a level's masks hold the holes they enclose), but for
         # the masks of the plain background: their pixels off it (an anti-aliased rim, or all
         # of the canvas, the holes filled) are on no mask.
         backdrop = [np.count_nonzero(m & plain) >= self.background_share * a for m, a in zip(masks, areas)]
         owner = np.full(masks.shape[1:], -1)
-        for k in np.argsort(-areas, kind="stable"):
+        for k in by_size:
             if not backdrop[k]:
                 owner[masks[k]] = k
         # A mask's own colour, not its holes': a jar's grey frame round its white panels.
@@ -388,12 +389,12 @@ class LayerMasks(Stage):
         corners = {k: _hull_points(box) for k, box in boxed.items()}
         joined: set[int] = set()
         result = []
-        for seed in np.argsort(-areas, kind="stable"):
+        for seed in by_size:
             if seed in joined or not large[seed]:
                 continue
             group = [int(seed)]
             union, held = masks[seed].copy(), int(areas[seed])
-            alike = [int(j) for j in np.argsort(-areas, kind="stable") if j != seed and j not in joined and large[j]
+            alike = [int(j) for j in by_size if j != seed and j not in joined and large[j]
                      and np.linalg.norm(colours[j] - colours[seed]) <= self.same_colour]
             grown = True
             while grown:
