@@ -75,27 +75,20 @@ def source_vec(svg_text: str, width: int, height: int, inside: float, touch: flo
     return float(np.nanmean(vector_compactness(masks, objects, counted=counted))), vec_misses(masks, objects, counted=counted)
 
 
-def zoom_mse(svg_text: str, source_text: str, width: int, height: int, factor: int = ZOOM) -> float:
+def source_mse(svg_text: str, source_text: str, width: int, height: int, factor: int = 1,
+               page=(1.0, 1.0, 1.0)) -> float:
     """MSE of an SVG of a ``width`` x ``height`` px canvas against its source SVG, both drawn
-    by resvg at ``factor`` times that size: what the canvas' pixels cannot show, edges
-    placed between them and specks that mend one of them."""
+    by resvg at ``factor`` times that size over a page of colour ``page`` (RGB in [0, 1]).
+    ``zoom_mse`` (factor ``ZOOM``): what the canvas' pixels cannot show, edges placed
+    between them and specks that mend one of them. ``page_mse`` (page ``PAGE``): what a
+    transparent source's SVG shows placed on a coloured page, where a shape of the
+    background's colour left undrawn lets the page through and a background drawn opaque
+    hides it."""
     from stages.evaluate import mse
     from stages.objects import draw_svg
 
     size = factor * width, factor * height
-    return round(mse(draw_svg(svg_text, *size), draw_svg(source_text, *size)), 7)
-
-
-def page_mse(svg_text: str, source_text: str, width: int, height: int, page=PAGE) -> float:
-    """MSE of an SVG of a ``width`` x ``height`` px canvas against its source SVG, both drawn
-    by resvg over a page of colour ``page`` (RGB in [0, 1]) instead of white: what a
-    transparent source's SVG shows placed on a coloured page, where a shape of the
-    background's colour left undrawn lets the page through and a background drawn
-    opaque hides it."""
-    from stages.evaluate import mse
-    from stages.objects import draw_svg
-
-    return round(mse(draw_svg(svg_text, width, height, page), draw_svg(source_text, width, height, page)), 7)
+    return round(mse(draw_svg(svg_text, *size, page), draw_svg(source_text, *size, page)), 7)
 
 
 def mean(values) -> float | None:
@@ -162,8 +155,8 @@ def main() -> None:
                     svg = (folder_of_run / "final.svg").read_text(encoding="utf-8")
                     source = (folder / f"{name}.svg").read_text(encoding="utf-8")
                     size = metrics["canvas"]["width"], metrics["canvas"]["height"]
-                    metrics["zoom_mse"] = zoom_mse(svg, source, *size)
-                    metrics["page_mse"] = page_mse(svg, source, *size)
+                    metrics["zoom_mse"] = source_mse(svg, source, *size, factor=ZOOM)
+                    metrics["page_mse"] = source_mse(svg, source, *size, page=PAGE)
                     for reference in args.references:
                         other = compose([*overrides, f"evaluation/segmenter={reference}"])
                         vec_against[(reference, method, paths, seed, name)] = execute(
