@@ -73,7 +73,6 @@ def test_a_single_group_is_opened_a_group_among_others_is_one_object_and_the_can
     np.testing.assert_array_equal(object_masks(switched, 64, 64), object_masks(SOURCE, 64, 64))
 
 
-
 def test_a_source_without_a_viewbox_spans_its_own_width_and_height():
     # Inkscape and Illustrator often write width and height alone: the user units are then
     # CSS pixels (30 mm = 113.4 px), and the drawing is fitted to the canvas all the same.
@@ -84,8 +83,9 @@ def test_a_source_without_a_viewbox_spans_its_own_width_and_height():
     assert np.abs(draw_svg(bare, 64, 64) - draw_svg(SOURCE, 64, 64)).max() < 1e-6
     millimetres = SOURCE.replace('viewBox="0 0 40 40"', 'width="30mm" height="30mm"')
     masks = object_masks(millimetres, 113, 113)
-    # 40 units of 113.4 drawn on 113 px: the triangle's tip at x = 32 px, not 32 / 40 of the canvas.
+    # 40 units of 113.4 drawn on 113 px: the triangle's middle at x = 32 px, not at 32 / 40 of the canvas.
     assert abs(np.nonzero(masks[2])[1].mean() - 32) < 1.5
+
 
 def test_stage_finds_the_source_beside_the_image_and_keys_it_by_content(tmp_path):
     image = tmp_path / "drawing.png"
