@@ -35,7 +35,10 @@ that lost at least half its pixels to the cut and is left thinner than ``rim_rad
 at 512, the radius of the largest disc inside it): the rim of a shape that a coarse level
 drew over the background, a strip along the shape's edge that its own path already draws,
 traced into a structure path that fits it badly (its IoU with the strip is often under
-0.3) and that Stage II cannot move.
+0.3) and that Stage II cannot move. On a transparent input, a mask lying mostly on the
+plain background gives way to its opaque pieces of the background's colour
+(``opaque_parts``): the white stripes of a barber pole, which a segmenter that sees only
+colour puts in the background's region.
 
 With ``behind_outline`` (px at 512; null = off, the paper), on flat artwork a mask on the
 outline of the mask it lies in (a roof on a house's silhouette: a coarse level merged the
@@ -155,7 +158,7 @@ def inscribed_radius(mask: np.ndarray) -> float:
 
 
 class LayerMasks(Stage):
-    VERSION = 15  # 14: join_hidden; 15: a piece is told by the colour it shows
+    VERSION = 16  # 14: join_hidden; 15: a piece is told by the colour it shows; 16: opaque_parts
     LIBRARIES = ("numpy", "scipy")
 
     def __init__(self, duplicate_iou: float = 0.7, swallow_fraction: float = 0.5, inside_fraction: float = 0.5,
@@ -214,6 +217,33 @@ class LayerMasks(Stage):
                 return layer, container
             layer += 1
         return layer, container
+
+    def opaque_parts(self, stack: np.ndarray, levels: np.ndarray, plain: np.ndarray, opaque: np.ndarray,
+                     least: float, rim: float) -> tuple[np.ndarray, np.ndarray]:
+        """The masks (boolean (M, H, W)) and their levels, each mask that lies mostly on the
+        plain background replaced by its pieces in ``opaque`` (boolean (H, W): the pixels of
+        a transparent input that only their alpha keeps out of the plain background) of at
+        least ``least`` px and not thinner than ``rim`` px. Those are the opaque shapes of
+        the background's colour that the segmenter, which sees colour alone, took into the
+        background's region (a barber pole's white stripes between its red ones): left in
+        it, they would be left out with it and never drawn. Each piece stands where the
+        mask stood, in its level."""
+        masks, kept_levels, changed = [], [], False
+        for mask, level in zip(stack, levels):
+            area = np.count_nonzero(mask)
+            if not area or np.count_nonzero(mask & plain) < self.background_share * area:
+                masks.append(mask)
+                kept_levels.append(level)
+                continue
+            changed = True
+            for piece in _pieces(mask & opaque):
+                crop = BoxedMask.of(piece)
+                if crop.area >= max(least, 1) and inscribed_radius(crop.crop) >= rim:
+                    masks.append(piece)
+                    kept_levels.append(level)
+        if not changed:
+            return stack, levels
+        return (np.stack(masks) if masks else stack[:0]), np.array(kept_levels, levels.dtype)
 
     @staticmethod
     def shown_colours(kept: list[np.ndarray], layer: list[int], image: np.ndarray) -> list[np.ndarray]:
@@ -451,10 +481,13 @@ class LayerMasks(Stage):
         levels = masks["mask_level"]
         height, width = stack.shape[1:]
         plain = np.zeros((height, width), bool)
+        opaque = None  # what only alpha keeps out of the plain background
         if self.plain_background is not None and image is not None:
             from stages.images import plain_background
 
             plain = plain_background(image["image"], self.plain_background, alpha=image.get("alpha"))
+            if image.get("alpha") is not None:
+                opaque = plain_background(image["image"], self.plain_background) & ~plain
         if self.join_hidden and self.same_colour is not None and image is not None and len(stack) \
                 and is_flat(image["image"]):
             coarsest = levels == levels[0]
@@ -465,6 +498,8 @@ class LayerMasks(Stage):
                 levels = np.concatenate([np.full(len(extra), levels[0]), levels])
         least = self.min_area * length_scale(plain) ** 2
         rim = self.rim_radius * length_scale(plain)
+        if opaque is not None and opaque.any():
+            stack, levels = self.opaque_parts(stack, levels, plain, opaque, least, rim)
         background = BoxedMask.of(np.ones((height, width), bool))
         layers: list[list[BoxedMask]] = [[background]]
         members: list[list[int]] = [[-1]]

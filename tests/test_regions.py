@@ -144,6 +144,38 @@ def test_on_a_transparent_input_the_background_is_what_is_clear_and_reaches_the_
     assert not by_alpha[fringe].any() and not by_colour[fringe].any()
 
 
+def test_on_a_transparent_input_white_parts_the_segmenter_merged_with_the_background_are_shapes():
+    """A barber pole on a clear canvas: an opaque white pole whose sides touch the clear
+    white around it, crossed by two red stripes. By colour, a segmenter makes the white
+    stripes one region with the background (the coarse levels of an emoji's barber pole
+    do); alpha tells them apart, so each white stripe is a layered mask of its own. Without
+    alpha, nothing covers them."""
+    image = np.ones((SIZE, SIZE, 3), np.float32)
+    pole = (yy >= 16) & (yy < 112) & (xx >= 44) & (xx < 84)
+    red = pole & (((yy >= 40) & (yy < 56)) | ((yy >= 72) & (yy < 88)))
+    image[red] = (0.87, 0.18, 0.27)
+    alpha = pole.astype(np.float32)
+    white = [pole & (yy >= a) & (yy < b) for a, b in ((16, 40), (56, 72), (88, 112))]
+    stripes = _pieces_of(red)
+    segmented = {"masks": pack(np.stack([~red, *stripes])), "mask_level": np.zeros(3, np.int64), "canvas": [SIZE, SIZE]}
+
+    def layered(alpha):
+        return load_masks(LayerMasks(plain_background=0.1, same_colour=0.1, min_area=100, rim_radius=6.0).run(
+            masks=segmented, image={"image": image, "alpha": alpha}))
+
+    kept = layered(alpha)
+    assert len(kept) == 6 and all(_best_iou(kept, shape)[0] == 1 for shape in white + stripes)
+    without = layered(None)
+    assert len(without) == 3 and not without[1:][:, pole & ~red].any()
+
+
+def _pieces_of(mask: np.ndarray) -> list[np.ndarray]:
+    from scipy import ndimage
+
+    labels, count = ndimage.label(mask)
+    return [labels == k + 1 for k in range(count)]
+
+
 def test_a_pale_flat_shape_on_white_is_not_background():
     """A wing of #F5F8FA on white lies within the tolerance of the border's colour; a flat
     patch of it is a shape. A line of that colour one pixel wide (an anti-aliased edge) and
