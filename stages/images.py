@@ -75,10 +75,11 @@ def plain_background(image: np.ndarray, tolerance: float, min_border_share: floa
     run off the edges).
 
     ``alpha`` ((H, W) in [0, 1], a transparent input's: ``stages.load``): only its clear
-    pixels (alpha under a half) can be background. An opaque shape of the background's
-    colour along the border (a white dress at an emoji's bottom edge) is an object: as
-    background it was never drawn, and the transparent SVG showed whatever it was placed
-    on there. A clear pixel of another colour (the fringe of a dark outline, composited
+    pixels (alpha under a half) can be background, and an area of them that shapes
+    enclose is background too when it holds a 3 x 3 block of fully clear pixels. An opaque
+    shape of the background's colour along the border (a white dress at an emoji's bottom
+    edge) is an object: as background it was never drawn, and the transparent SVG showed
+    whatever it was placed on there. A clear pixel of another colour (the fringe of a dark outline, composited
     over white) stays out of it as before: Stage II mends it."""
     from scipy import ndimage
 
@@ -109,7 +110,16 @@ def plain_background(image: np.ndarray, tolerance: float, min_border_share: floa
         close &= alpha < 0.5
     if close[0].sum() + close[-1].sum() + close[1:-1, 0].sum() + close[1:-1, -1].sum() < min_border_share * len(frame):
         return np.zeros(image.shape[:2], bool)
-    return _border_connected(close)
+    background = _border_connected(close)
+    if alpha is not None:
+        # Alpha says what colour can only guess: a clear area that shapes enclose (the gap
+        # between a sail, its mast and its rope, a ring's hole) is background as much as one
+        # open to the border. Drawn as a white shape, it hides the page the SVG is placed on.
+        # It must hold a 3 x 3 block of fully clear pixels: not an anti-aliased seam.
+        empty = ndimage.binary_erosion(alpha < 0.01, np.ones((3, 3), bool))
+        labels, _ = ndimage.label(close & ~background)
+        background |= np.isin(labels, np.unique(labels[empty & (labels > 0)]))
+    return background
 
 
 def _border_connected(mask: np.ndarray) -> np.ndarray:

@@ -129,18 +129,22 @@ def test_plain_background_is_the_border_colour_connected_to_the_border():
 
 def test_on_a_transparent_input_the_background_is_what_is_clear_and_reaches_the_border():
     """A face on a clear canvas with an opaque white dress along the bottom edge, all
-    composited over white: by colour the dress is background, by alpha an object."""
+    composited over white: by colour the dress is background, by alpha an object. A clear
+    hole in the face is background though the face encloses it (by colour alone it is not),
+    a clear seam a pixel wide is not."""
     image = face_image()
     alpha = (np.abs(image - 1.0).max(-1) > 0).astype(np.float32)  # what is drawn is opaque
     dress = (yy >= 90) & (xx >= 30) & (xx < 98)
     image[dress], alpha[dress] = 1.0, 1.0
-    image[disc(50, 50, 3)], alpha[disc(50, 50, 3)] = 1.0, 0.0  # a clear hole in the face, away from the border
+    hole, seam = disc(50, 50, 3), (yy == 72) & (xx >= 40) & (xx < 60)
+    image[hole | seam], alpha[hole | seam] = 1.0, 0.0
     fringe = disc(50, 50, 37) & ~disc(50, 50, 36)  # clear, but tinted by the face: a ramp Stage II mends
     image[fringe], alpha[fringe] = (0.97, 0.85, 0.5), 0.3
     by_colour, by_alpha = plain_background(image, 0.1), plain_background(image, 0.1, alpha=alpha)
     assert by_colour[dress].all() and not by_alpha[dress].any()
-    white_clear = (alpha < 0.5) & (np.abs(image - 1.0).max(-1) == 0) & ~disc(50, 50, 3)
-    assert by_alpha[white_clear].all() and not by_alpha[50, 50] and not by_alpha[alpha >= 0.5].any()
+    white_clear = (alpha < 0.5) & (np.abs(image - 1.0).max(-1) == 0) & ~seam
+    assert by_alpha[white_clear].all() and by_alpha[hole].all() and not by_colour[hole].any()
+    assert not by_alpha[seam].any() and not by_alpha[alpha >= 0.5].any()
     assert not by_alpha[fringe].any() and not by_colour[fringe].any()
 
 
