@@ -76,18 +76,25 @@ def plain_background(image: np.ndarray, tolerance: float, min_border_share: floa
 
     ``alpha`` ((H, W) in [0, 1], a transparent input's: ``stages.load``): only its clear
     pixels (alpha under a half) can be background, and an area of them that shapes
-    enclose is background too when it holds a 3 x 3 block of fully clear pixels. An opaque
-    shape of the background's colour along the border (a white dress at an emoji's bottom
-    edge) is an object: as background it was never drawn, and the transparent SVG showed
-    whatever it was placed on there. A clear pixel of another colour (the fringe of a dark outline, composited
-    over white) stays out of it as before: Stage II mends it."""
+    enclose is background too when it holds a 3 x 3 block of fully clear pixels; the
+    background's colour is what its fully clear pixels show. An opaque shape of the
+    background's colour along the border (a white dress at an emoji's bottom edge) is an
+    object: as background it was never drawn, and the transparent SVG showed whatever it
+    was placed on there. A clear pixel of another colour (the fringe of a dark outline,
+    composited over white) stays out of it as before: Stage II mends it."""
     from scipy import ndimage
 
     from stages.segment import colour_codes, is_flat
 
     frame = np.concatenate([image[0], image[-1], image[1:-1, 0], image[1:-1, -1]])
     corners = image[[0, 0, -1, -1], [0, -1, 0, -1]].astype(np.float64)
-    if np.linalg.norm(corners - corners[0], axis=-1).max() <= SAME_SHADE and is_flat(image):
+    empty = None if alpha is None else alpha < 0.01
+    if empty is not None and empty.any():
+        # A transparent input's background is the colour it was composited over, what its
+        # fully clear pixels show, wherever its shapes meet the border (a tram running from
+        # edge to edge under a grey wire across the top).
+        common, min_border_share = np.median(image[empty], axis=0), 0.0
+    elif np.linalg.norm(corners - corners[0], axis=-1).max() <= SAME_SHADE and is_flat(image):
         # Flat artwork shows its background in all four corners, even where a shape runs
         # along most of the border (a button's rounded square): that shape is an object.
         common, min_border_share = corners.mean(0), 0.0
@@ -116,9 +123,9 @@ def plain_background(image: np.ndarray, tolerance: float, min_border_share: floa
         # between a sail, its mast and its rope, a ring's hole) is background as much as one
         # open to the border. Drawn as a white shape, it hides the page the SVG is placed on.
         # It must hold a 3 x 3 block of fully clear pixels: not an anti-aliased seam.
-        empty = ndimage.binary_erosion(alpha < 0.01, np.ones((3, 3), bool))
+        blocks = ndimage.binary_erosion(empty, np.ones((3, 3), bool))
         labels, _ = ndimage.label(close & ~background)
-        background |= np.isin(labels, np.unique(labels[empty & (labels > 0)]))
+        background |= np.isin(labels, np.unique(labels[blocks & (labels > 0)]))
     return background
 
 

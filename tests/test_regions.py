@@ -148,6 +148,17 @@ def test_on_a_transparent_input_the_background_is_what_is_clear_and_reaches_the_
     assert not by_alpha[fringe].any() and not by_colour[fringe].any()
 
 
+def test_a_transparent_inputs_background_is_its_clear_area_though_shapes_hold_the_border():
+    """A tram on a clear canvas: a grey wire across the top, the red body and a grey rail
+    run from edge to edge, so grey holds the corners and red most of the border. The
+    background is what is clear, white as it was composited, not the corners' grey."""
+    image = np.ones((SIZE, SIZE, 3), np.float32)
+    wire, body, rail = yy < 8, (yy >= 40) & (yy < 100), yy >= 120
+    image[wire | rail], image[body] = (0.9, 0.91, 0.91), (0.87, 0.18, 0.27)
+    alpha = (wire | body | rail).astype(np.float32)
+    assert np.array_equal(plain_background(image, 0.1, alpha=alpha), alpha == 0)
+
+
 def test_on_a_transparent_input_white_parts_the_segmenter_merged_with_the_background_are_shapes():
     """A barber pole on a clear canvas: an opaque white pole whose sides touch the clear
     white around it, crossed by two red stripes. By colour, a segmenter makes the white
