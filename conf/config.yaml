@@ -135,7 +135,7 @@ export:
   background: ${canvas.background}
   fill_rule: nonzero
   size: input               # the SVG's width and height: input (the input's own pixels; the canvas is the viewBox) | canvas
-  transparent: auto         # leave the background undrawn, as the input's is: auto (where 1 % of its pixels or more are clear) | true | false
+  transparent: auto         # leave the background undrawn, as the input's is: auto (where 0.1 % of its pixels or more are clear) | true | false
 
 polish:                     # every path's points and colours fitted once more after the last optimisation (not in the paper)
   _target_: stages.polish.Polish

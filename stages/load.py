@@ -35,8 +35,9 @@ MAX_CANVAS = 4096
 # structure drew 8 of the 12 vector images worse (none better).
 SVG_SUPERSAMPLE = 2
 # An input with at least this share of clear pixels (alpha under a half) is transparent:
-# transparency shapes its picture, and its SVG leaves the background undrawn.
-CLEAR_SHARE = 0.01
+# transparency shapes its picture, and its SVG leaves the background undrawn. A button's
+# rounded square filling an emoji's canvas leaves 0.99 % of it clear, in its four corners.
+CLEAR_SHARE = 0.001
 
 
 def _parse_colour(value) -> np.ndarray:

@@ -371,6 +371,12 @@ def test_a_transparent_input_gives_an_svg_whose_background_is_left_undrawn(tmp_p
     over_blue = draw_svg(result.svg, 32, 32, (0.2, 0.4, 0.8))
     assert "<rect" not in result.svg and over_blue[27:, 8:24].min() > 0.8
 
+    # A button filling its canvas, clear only in its corners (0.36 % of it), is transparent:
+    # over a page its corners show the page.
+    button = np.full((100, 100, 4), (40, 90, 200, 255), np.uint8)
+    button[:3, :3, 3] = button[:3, -3:, 3] = button[-3:, :3, 3] = button[-3:, -3:, 3] = 0
+    assert "<rect" not in layervec.vectorize(button, **settings).svg
+
     # A white shape on a clear canvas, composited over black: the SVG leaves the black out
     # and is judged over it, as the input was.
     white = rgba.copy()
