@@ -30,6 +30,13 @@ the random points where the render is brighter than the input; ``segment_weight`
 error inside the new paths, where they lie on the segments they were placed at, count at
 least that much (earlier blocks' such pixels kept), the rest of the UDF weight losing that
 share.
+``clear_weight`` (not in the paper) adds, on a transparent input (``stages.load``'s
+``alpha``), that weight times the mean over the canvas of the square of how much of each
+fully clear pixel the visual paths hide (``vector.raster.cover``; theirs alone, cheap to
+composite each step, as the frozen paths cannot move). Over white, the colour the input is
+composited over, a white path spilling onto clear pixels costs nothing; placed on a
+coloured page, the SVG shows it. Elsewhere the colour error places the edges (the input's
+alpha itself as the target cost fidelity over white: on 12 clipart drawings MSE +19 %).
 ``contain_weight`` (not in the paper) adds the mean share of each visual path lying outside
 its segment, the smallest of the input's segments (the ``masks`` input, level 0) that share
 the most pixels with the path when it is first optimised: paths then stay inside the
@@ -225,7 +232,7 @@ class VisualRefinement(Stage):
                  plateau_window: int = 10, skip_after_idle: float = 0.0, final_cleanup: str = "none",
                  patch_threshold: float | None = None, final_cleanup_tolerance: float | None = None,
                  keep_best: bool = False, random_positions: bool = False, init_regions: str = "bins",
-                 segment_weight: float | None = None, seed: int = 0, device: str = "cpu", filter_radius: float | None = None, filter_radius_photo: float | None = None):
+                 segment_weight: float | None = None, clear_weight: float = 0.0, seed: int = 0, device: str = "cpu", filter_radius: float | None = None, filter_radius_photo: float | None = None):
         self.keep_best = check_flag(keep_best, "visual.keep_best")
         self.random_positions, self.seed = check_flag(random_positions, "visual.random_positions"), check_seed(seed, "visual.seed")
         self._rng = None  # random_positions' generator, seeded anew by run()
@@ -283,6 +290,10 @@ class VisualRefinement(Stage):
             raise UserError(f"visual.xing_weight must be >= 0, got {xing_weight!r}")
         if contain_weight < 0:
             raise UserError(f"visual.contain_weight must be >= 0, got {contain_weight!r}")
+        if not clear_weight >= 0:
+            raise UserError(f"visual.clear_weight must be >= 0, got {clear_weight!r}")
+        self.clear_weight = float(clear_weight)
+        self._clear = None  # a transparent input's fully clear pixels, 1.0 (H, W), set by run() where clear_weight counts
         self.udf_distance = None if udf_distance is None else float(udf_distance)
         self.xing_weight, self.contain_weight = float(xing_weight), float(contain_weight)
         self.cleanup, self.init_shape, self.device = check_flag(cleanup, "visual.cleanup"), init_shape, device
@@ -424,11 +435,12 @@ class VisualRefinement(Stage):
 
         from vector.geometry import crossing_penalty
         from vector.optim import Adam
-        from vector.raster import FrozenPart, composite
+        from vector.raster import FrozenPart, composite, cover
 
         movable = [k for k, p in enumerate(scene.paths) if not p.frozen]
         if not movable or steps == 0:
             return []
+        moving = [not p.frozen for p in scene.paths]
         fixed_fills = torch.stack([p.fill for p in scene.paths])
         # The frozen paths do not move in here: drawn or covered once, not once a step.
         frozen = FrozenPart([p.points for p in scene.paths], fixed_fills, [not p.frozen for p in scene.paths],
@@ -473,6 +485,8 @@ class VisualRefinement(Stage):
                         used = np.clip(np.where(chosen, weight, weight * (1.0 - self.segment_weight)),
                                        chosen * self.segment_weight, 1.0).astype(np.float32)
                 loss = (error * torch.as_tensor(used, device=error.device)).mean()
+            if self._clear is not None:
+                loss = loss + self.clear_weight * (cover(cov.only(moving), all_fills) * self._clear).square().mean()
             if outside:
                 loss = loss + self.contain_weight * torch.stack(
                     [self.share_outside(cov, k, mask) for k, mask in outside.items()]).mean()
@@ -732,6 +746,11 @@ class VisualRefinement(Stage):
         scene = Scene.from_arrays(scene, device=device)
         target = torch.as_tensor(picture, device=device)
         self._bg = torch.tensor(self.background, device=device)
+        self._clear = None
+        if self.clear_weight and image.get("alpha") is not None:
+            # Only the fully clear pixels: there the input shows nothing, whatever colour it
+            # was composited over.
+            self._clear = torch.as_tensor(image["alpha"] < 0.01, dtype=target.dtype, device=device)
         self._scale = length_scale(picture)
         if self.lr_points_flat is not None or self.min_region_area_flat is not None:
             from stages.segment import is_flat

@@ -227,6 +227,33 @@ def test_containment_keeps_a_visual_path_inside_its_segment():
         VisualRefinement(num_paths=4, contain_weight=-1)
 
 
+def test_on_a_transparent_input_a_white_path_spilling_onto_clear_pixels_is_pulled_back():
+    """A white square on a clear canvas, composited over white: the picture is all white.
+    The structure draws the square; a white detail path twice its size matches the picture
+    as well. With ``clear_weight`` what the paths hide of the clear pixels counts, and the
+    detail path leaves them; without it nothing moves it. The white backdrop, which the SVG
+    leaves out, hides nothing."""
+    from vector.raster import scene_coverage
+
+    clear = np.ones((64, 64), bool)
+    clear[16:40, 16:40] = False
+
+    def spill(clear_weight):
+        scene = Scene(64, 64)
+        scene.append(square(-1, -1, 66), (1.0, 1.0, 1.0, 1.0), layer=0, frozen=True)
+        scene.append(square(16, 16, 24), (1.0, 1.0, 1.0, 1.0), layer=1, frozen=True)
+        scene.append(square(8, 8, 40), (1.0, 1.0, 1.0, 1.0), layer=2, role="visual")
+        stage = refinement(clear_weight=clear_weight)
+        stage._clear = torch.as_tensor(clear, dtype=torch.float32) if clear_weight else None
+        stage.optimise(scene, torch.ones(64, 64, 3), 40, "clear")
+        return float(scene_coverage(scene).masks()[2].numpy()[clear].sum())
+
+    before = 40 * 40 - 24 * 24
+    assert spill(0.0) == pytest.approx(before, rel=0.01) and spill(1.0) < 0.05 * before
+    with pytest.raises(Exception, match="clear_weight"):
+        VisualRefinement(num_paths=4, clear_weight=-1)
+
+
 def test_xing_loss_is_zero_for_circles_and_positive_for_a_looping_segment():
     from vector.geometry import circle_points, crossing_penalty
 
