@@ -354,9 +354,13 @@ def test_a_transparent_input_gives_an_svg_whose_background_is_left_undrawn(tmp_p
     heads = [svg.split("<g", 1)[0] for svg in (clear.svg, structure["clear"])]
     assert heads[0].split("<svg", 1)[1].split(">")[0] == heads[1].split("<svg", 1)[1].split(">")[0]
     paths = lambda svg: [line for line in svg.splitlines() if "<path" in line]  # noqa: E731
-    assert paths(clear.svg) == paths(kept.svg) == paths(opaque.svg) and paths(clear.svg)
-    assert clear.metrics["mse"] == kept.metrics["mse"] == opaque.metrics["mse"]
+    assert paths(clear.svg) == paths(kept.svg) and paths(clear.svg)
+    assert clear.metrics["mse"] == kept.metrics["mse"]
     assert abs(clear.metrics["svg_mse"] - kept.metrics["svg_mse"]) < 1e-4
+    # But for what Stage II pays for hiding clear pixels (visual.clear_weight), the picture
+    # is the one its composite over white gives.
+    unweighted = layervec.vectorize(rgba, **{**settings, "overrides": [*FAST, "visual.clear_weight=0"]})
+    assert paths(unweighted.svg) == paths(opaque.svg) and unweighted.metrics["mse"] == opaque.metrics["mse"]
 
     # An opaque white shape along the border of a clear canvas (a white dress between the
     # two sides of a grey veil) is drawn, though it has the colour of the background it is
