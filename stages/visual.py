@@ -443,7 +443,7 @@ class VisualRefinement(Stage):
         moving = [not p.frozen for p in scene.paths]
         fixed_fills = torch.stack([p.fill for p in scene.paths])
         # The frozen paths do not move in here: drawn or covered once, not once a step.
-        frozen = FrozenPart([p.points for p in scene.paths], fixed_fills, [not p.frozen for p in scene.paths],
+        frozen = FrozenPart([p.points for p in scene.paths], fixed_fills, moving,
                             scene.width, scene.height, self._bg, [p.contours for p in scene.paths],
                             [p.id for p in scene.paths])
         index = torch.tensor(movable)

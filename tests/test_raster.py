@@ -131,16 +131,13 @@ def test_transparent_canvas_gives_premultiplied_rgba():
 
 def test_cover_is_the_alpha_of_the_paths_over_a_clear_canvas():
     """Two half-opaque squares overlapping: cover is 0.5 on one, 0.75 on both, 0 on none,
-    the alpha channel of their render over a clear canvas; over a base it adds to what the
-    base hides."""
+    the alpha channel of their render over a clear canvas."""
     fills = torch.tensor([[1.0, 0.5, 0.0, 0.5], [0.0, 0.2, 0.9, 0.5]])
     cov = coverage([square(2, 2, 8), square(6, 6, 8)], 16, 16)
     hidden = raster.cover(cov, fills)
     assert hidden[3, 3].item() == pytest.approx(0.5) and hidden[8, 8].item() == pytest.approx(0.75)
     assert hidden[0, 15].item() == 0.0
     assert torch.allclose(hidden, composite(cov, fills, None)[..., 3])
-    base = torch.full((16, 16), 0.5)
-    assert raster.cover(cov, fills, base)[8, 8].item() == pytest.approx(0.875)
 
 
 def _bowtie_with_loop():

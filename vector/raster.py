@@ -584,13 +584,12 @@ def composite(cov: Coverage, fills: torch.Tensor, background: torch.Tensor | Non
     return over.apply(cov.values, colours, fills[:, 3], base.contiguous(), cov.boxes, cov.offsets)
 
 
-def cover(cov: Coverage, fills: torch.Tensor, base: torch.Tensor | None = None) -> torch.Tensor:
+def cover(cov: Coverage, fills: torch.Tensor) -> torch.Tensor:
     """How much of each pixel the paths hide, (H, W) in [0, 1]: 1 - the product over paths
-    of (1 - coverage x opacity), the alpha of the picture they draw over a clear canvas,
-    or over ``base`` (H, W), what is hidden already (by paths drawn behind them)."""
+    of (1 - coverage x opacity). It is the alpha channel of ``composite(cov, fills, None)``,
+    composited as one channel instead of four: white paths over black."""
     white = torch.cat([torch.ones_like(fills[:, :3]), fills[:, 3:4]], dim=1)
-    start = base[..., None] if base is not None else fills.new_zeros(cov.height, cov.width, 1)
-    return composite(cov, white, start)[..., 0]
+    return composite(cov, white, fills.new_zeros(cov.height, cov.width, 1))[..., 0]
 
 
 def composite_box(cov: Coverage, fills: torch.Tensor, background, box: tuple[int, int, int, int]) -> torch.Tensor:
