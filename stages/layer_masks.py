@@ -157,6 +157,28 @@ def inscribed_radius(mask: np.ndarray) -> float:
     return float(ndimage.distance_transform_edt(np.pad(mask, 1)).max()) if mask.any() else 0.0
 
 
+# A shape of its container's colour is a part, not a piece, when a drawn line runs round
+# it: at this share of its edge pixels or more, a pixel within 2 px is darker than the
+# shape by LINE_DARKER (mean of RGB, [0, 1]): a dinosaur's legs and head, which its
+# outlines draw apart, against a house wall that a grey roof only tops (darker by 0.42).
+LINE_SHARE = 0.4
+LINE_DARKER = 0.5
+
+
+def outlined(mask: np.ndarray, colour: np.ndarray, image: np.ndarray) -> bool:
+    """Whether a drawn line runs round ``mask`` (boolean (H, W)) of ``colour`` (RGB in
+    [0, 1]) in ``image`` ((H, W, 3) in [0, 1]): ``LINE_SHARE`` and ``LINE_DARKER``. A coarse
+    level splits a thin line between the shapes on its two sides, so the line lies on the
+    mask's edge, half in, half out: it is looked for within 2 px of the edge."""
+    from scipy import ndimage
+
+    edge = mask & ~ndimage.binary_erosion(mask, np.ones((3, 3), bool), border_value=1)
+    if not edge.any():
+        return False
+    darkest = ndimage.minimum_filter(image.mean(-1), size=5)
+    return float((darkest[edge] < float(np.mean(colour)) - LINE_DARKER).mean()) >= LINE_SHARE
+
+
 class LayerMasks(Stage):
     VERSION = 16  # 14: join_hidden; 15: a piece is told by the colour it shows; 16: opaque_parts
     LIBRARIES = ("numpy", "scipy")
@@ -265,7 +287,8 @@ class LayerMasks(Stage):
                 in_front |= kept[k]
         return colours
 
-    def pieces(self, kept: list[np.ndarray], colours: list[np.ndarray], container: list[int]) -> set[int]:
+    def pieces(self, kept: list[np.ndarray], colours: list[np.ndarray], container: list[int],
+               image: np.ndarray | None = None) -> set[int]:
         """The placed masks that are pieces of their container (``kept``: the placed masks back
         to front, ``colours``: what each shows (``shown_colours``), ``container[k]``: the index
         of the front-most mask mask k lies inside, -1 for none): within it (``PIECE_INSIDE``
@@ -273,7 +296,10 @@ class LayerMasks(Stage):
         shows (so a sheep's stray curls, the wool's colour in front of a silhouette that
         shows its outline, are parts, not pieces). What the mask shows, not its own median:
         flat masks have their holes filled, and a white envelope drawn on a black sign is
-        mostly the black triangles inside it."""
+        mostly the black triangles inside it. With ``image`` ((H, W, 3) in [0, 1]), a mask
+        that a drawn line runs round (``outlined``) is a part whatever its colour: line art
+        draws its parts apart with lines, and a coarse level, which absorbs the lines, holds
+        them as one grey body (a dinosaur's legs and head)."""
         found = set()
         for k, outer in enumerate(container):
             if outer < 0:
@@ -281,7 +307,8 @@ class LayerMasks(Stage):
             mask = kept[k]
             if np.count_nonzero(mask & kept[outer]) < PIECE_INSIDE * np.count_nonzero(mask):
                 continue
-            if np.linalg.norm(colours[k] - colours[outer]) <= self.same_colour:
+            if np.linalg.norm(colours[k] - colours[outer]) <= self.same_colour and not (
+                    image is not None and outlined(mask, colours[k], image)):
                 found.add(k)
         return found
 
@@ -549,7 +576,7 @@ class LayerMasks(Stage):
             placed_masks = [stack[index] for _, index in order]
             container = [position.get(inside_of[index], -1) for _, index in order]
             colours = self.shown_colours(placed_masks, [layer for layer, _ in order], image["image"])
-            drop = self.pieces(placed_masks, colours, container)
+            drop = self.pieces(placed_masks, colours, container, image["image"])
             if rim:
                 for k, owner in self.rims(placed_masks, colours, image["image"], rim, drop).items():
                     stack[order[owner][1]] |= stack[order[k][1]]
