@@ -158,25 +158,38 @@ def inscribed_radius(mask: np.ndarray) -> float:
 
 
 # A shape of its container's colour is a part, not a piece, when a drawn line runs round
-# it: at this share of its edge pixels or more, a pixel within 2 px is darker than the
-# shape by LINE_DARKER (mean of RGB, [0, 1]): a dinosaur's legs and head, which its
-# outlines draw apart, against a house wall that a grey roof only tops (darker by 0.42).
+# it: at this share of its edge pixels or more, a pixel within 2 px belongs to a line, a
+# dark stroke thinner than LINE_WIDTH (px at 512) and darker than the shape by LINE_DARKER
+# (mean of RGB, [0, 1]): a dinosaur's legs and head, which its outlines draw apart, against
+# a house wall that a grey roof only tops (darker by 0.42) and a cat's cheek beside its eye
+# (a dark shape, not a line).
 LINE_SHARE = 0.4
 LINE_DARKER = 0.5
+LINE_WIDTH = 8.0
 
 
 def outlined(mask: np.ndarray, colour: np.ndarray, image: np.ndarray) -> bool:
     """Whether a drawn line runs round ``mask`` (boolean (H, W)) of ``colour`` (RGB in
-    [0, 1]) in ``image`` ((H, W, 3) in [0, 1]): ``LINE_SHARE`` and ``LINE_DARKER``. A coarse
-    level splits a thin line between the shapes on its two sides, so the line lies on the
-    mask's edge, half in, half out: it is looked for within 2 px of the edge."""
+    [0, 1]) in ``image`` ((H, W, 3) in [0, 1]): ``LINE_SHARE``, ``LINE_DARKER`` and
+    ``LINE_WIDTH``. A coarse level splits a thin line between the shapes on its two sides,
+    so the line lies on the mask's edge, half in, half out: it is looked for within 2 px of
+    the edge."""
     from scipy import ndimage
 
-    edge = mask & ~ndimage.binary_erosion(mask, np.ones((3, 3), bool), border_value=1)
-    if not edge.any():
+    rows, cols = np.nonzero(mask)
+    if not len(rows):
         return False
-    darkest = ndimage.minimum_filter(image.mean(-1), size=5)
-    return float((darkest[edge] < float(np.mean(colour)) - LINE_DARKER).mean()) >= LINE_SHARE
+    radius = max(1, int(round(LINE_WIDTH * length_scale(image) / 2)))
+    margin = radius + 3
+    y0, y1 = max(rows.min() - margin, 0), rows.max() + margin + 1
+    x0, x1 = max(cols.min() - margin, 0), cols.max() + margin + 1
+    inside = mask[y0:y1, x0:x1]
+    dark = image[y0:y1, x0:x1].mean(-1) < float(np.mean(colour)) - LINE_DARKER
+    disc = np.hypot(*np.mgrid[-radius:radius + 1, -radius:radius + 1]) <= radius
+    line = dark & ~ndimage.binary_opening(dark, disc)  # what a disc LINE_WIDTH across does not fit in
+    edge = inside & ~ndimage.binary_erosion(inside, np.ones((3, 3), bool), border_value=1)
+    near = ndimage.binary_dilation(line, np.ones((5, 5), bool))
+    return float(near[edge].mean()) >= LINE_SHARE
 
 
 class LayerMasks(Stage):

@@ -389,21 +389,21 @@ def test_a_mask_of_the_colour_its_container_shows_is_a_piece_of_it():
     assert len(photo) == 7  # not flat artwork: a region of one median colour may still be a part
 
 
-@pytest.mark.parametrize("line, kept", [(0.0, True), (0.45, False)])
-def test_a_part_of_its_containers_colour_that_a_drawn_line_runs_round_is_kept(line, kept):
-    """Line art: a grey body (a coarse level's mask, its outlines absorbed) that a black line
-    outlines, with a leg of the body's grey that the line draws apart from it. The body
-    shows its grey, as the leg does, yet the line runs round the leg: it is one of the
-    drawing's parts, not a piece of the body. Drawn apart by a line only a little darker
-    than the grey (a seam, a shadow), it is a piece and goes."""
+@pytest.mark.parametrize("width, shade, kept", [(2, 0.0, True), (2, 0.45, False), (6, 0.0, False)])
+def test_a_part_of_its_containers_colour_that_a_drawn_line_runs_round_is_kept(width, shade, kept):
+    """Line art: a grey body (a coarse level's mask, its lines absorbed) holding a pocket of
+    its own grey that a black line ``width`` px wide runs round. The body shows its grey, as
+    the pocket does, yet the line draws the pocket apart: it is one of the drawing's parts,
+    not a piece of the body. Ringed by a line only a little darker than the grey (a seam, a
+    shadow), or by a dark shape too thick for a line (an eye's rim beside a cheek), it is a
+    piece and goes."""
     image = np.full((SIZE, SIZE, 3), 1.0, np.float32)
-    body, leg = box(8, 8, 56, 56), box(10, 10, 54, 20)
-    image[body] = line
-    image[box(10, 10, 54, 54)] = 0.7
-    image[:, 20:22][body[:, 20:22]] = line  # the line between the leg and the rest
-    masks = segmented([body, leg], [2, 0])
+    body, pocket = box(8, 8, 56, 56), box(24, 24, 40, 34)
+    image[body] = 0.7
+    image[box(24 - width, 24 - width, 40 + width, 34 + width) & ~pocket] = shade
+    masks = segmented([body, pocket], [2, 0])
     drawn = load_masks(LayerMasks(same_colour=0.1).run(masks=masks, image={"image": image}))
-    assert [any(np.array_equal(d, m) for d in drawn) for m in (body, leg)] == [True, kept]
+    assert [any(np.array_equal(d, m) for d in drawn) for m in (body, pocket)] == [True, kept]
 
 
 def test_a_shape_is_not_completed_behind_a_part_on_its_outline():
