@@ -301,7 +301,7 @@ class LayerMasks(Stage):
         return colours
 
     def pieces(self, kept: list[np.ndarray], colours: list[np.ndarray], container: list[int],
-               image: np.ndarray | None = None) -> set[int]:
+               image: np.ndarray) -> set[int]:
         """The placed masks that are pieces of their container (``kept``: the placed masks back
         to front, ``colours``: what each shows (``shown_colours``), ``container[k]``: the index
         of the front-most mask mask k lies inside, -1 for none): within it (``PIECE_INSIDE``
@@ -309,8 +309,8 @@ class LayerMasks(Stage):
         shows (so a sheep's stray curls, the wool's colour in front of a silhouette that
         shows its outline, are parts, not pieces). What the mask shows, not its own median:
         flat masks have their holes filled, and a white envelope drawn on a black sign is
-        mostly the black triangles inside it. With ``image`` ((H, W, 3) in [0, 1]), a mask
-        that a drawn line runs round (``outlined``) is a part whatever its colour: line art
+        mostly the black triangles inside it. A mask that a drawn line runs round in ``image``
+        ((H, W, 3) in [0, 1]; ``outlined``) is a part whatever its colour: line art
         draws its parts apart with lines, and a coarse level, which absorbs the lines, holds
         them as one grey body (a dinosaur's legs and head)."""
         found = set()
@@ -320,8 +320,8 @@ class LayerMasks(Stage):
             mask = kept[k]
             if np.count_nonzero(mask & kept[outer]) < PIECE_INSIDE * np.count_nonzero(mask):
                 continue
-            if np.linalg.norm(colours[k] - colours[outer]) <= self.same_colour and not (
-                    image is not None and outlined(mask, colours[k], image)):
+            if np.linalg.norm(colours[k] - colours[outer]) <= self.same_colour \
+                    and not outlined(mask, colours[k], image):
                 found.add(k)
         return found
 
