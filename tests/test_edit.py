@@ -16,6 +16,7 @@ from conftest import FAST, REPO, run_pipeline
 from shapes import disc, square
 from vector.edit import (first_layers, first_paths, object_at, object_map, oklch_to_srgb, path_at, recolour, same_fill, shift_colour,
                          select_object, srgb_to_oklch)
+from vector.geometry import polygon_to_points
 from vector.raster import render_layers, render_scene, scene_masks
 from vector.scene import Scene
 from vector.svg import from_svg, to_svg
@@ -96,6 +97,33 @@ def test_select_leaves_nested_objects_out():
         changed = ((render_scene(painted) - render_scene(scene)).abs().amax(-1) > 0.5).numpy()
     assert not changed[masks[2]].any()
     assert changed[masks[1] & ~masks[2]].mean() > 0.95
+
+
+def sliver_scene() -> Scene:
+    """Background; a blue body (1) with a sliver of its colour beside it (2) holding a
+    detail (5); two squares of that colour, one apart (3), one touching the body's corner (4)."""
+    scene = Scene(64, 64)
+    scene.append(square(-1, -1, 66), (0.95, 0.95, 0.9, 1), layer=0)
+    scene.append(square(4, 4, 28), (0.2, 0.5, 0.8, 1), layer=1)                                 # 1: body
+    scene.append(polygon_to_points([[32, 6], [36, 6], [36, 30], [32, 30]]), (0.21, 0.5, 0.79, 1), layer=1)  # 2
+    scene.append(square(44, 44, 10), (0.2, 0.5, 0.8, 1), layer=1)                               # 3: apart
+    scene.append(square(30, 32, 8), (0.2, 0.5, 0.8, 1), layer=1)                                # 4: at a corner
+    scene.append(square(33, 12, 2), (0.9, 0.9, 0.2, 1), layer=2, role="visual")                # 5: in the sliver
+    return scene
+
+
+def test_a_smaller_shape_of_the_objects_colour_beside_it_is_a_piece_of_it():
+    scene = sliver_scene()
+    masks = scene_masks(scene)
+    assert select_object(scene, 1, masks=masks) == [1, 2, 5]
+    assert object_at(scene, 12.5, 12.5, masks=masks) == [1, 2, 5]
+    # A click on the sliver selects the sliver: the body is no piece of it.
+    assert object_at(scene, 34.5, 20.5, masks=masks) == [2, 5]
+    # Neither a shape apart nor one that only meets the body at a corner.
+    assert object_at(scene, 48.5, 48.5, masks=masks) == [3]
+    assert object_at(scene, 35.5, 37.5, masks=masks) == [4]
+    labels, objects = object_map(scene, masks)
+    assert objects[labels[12, 12]] == [1, 2, 5]
 
 
 def test_oklch_round_trip():

@@ -5,11 +5,14 @@ An *object* is a structure path and the paths in front of it that lie at least `
 a structure path in front, inside it, of another colour (an eye in a face) is an object of
 its own, with the paths inside it. A structure path of the anchor's own colour (within
 ``SAME_COLOUR``) inside it is a piece of it (a body that a finer level cut in two), not a
-nested object. ``nested=True`` keeps the nested objects in (the face with its eyes);
-``same_fill`` adds the objects of every other structure path of the anchor's colour (a
-drawing's two ears or four spots, which its source often draws as one element). Colours are
-shifted in Oklab's polar form (OKLCh: lightness, chroma, hue), where a hue rotation keeps
-each colour's perceived lightness, so texture and shading survive a recolour.
+nested object; so is a smaller structure path of its colour *beside* it, with the paths
+inside that (``BESIDE`` of the edge it shows touches what the object shows: a sliver that a
+finer level cut off a body's edge), though a click on the sliver selects the sliver alone.
+``nested=True`` keeps the nested objects in (the face with its eyes); ``same_fill`` adds
+the objects of every other structure path of the anchor's colour (a drawing's two ears or
+four spots, which its source often draws as one element). Colours are shifted in Oklab's
+polar form (OKLCh: lightness, chroma, hue), where a hue rotation keeps each colour's
+perceived lightness, so texture and shading survive a recolour.
 """
 from __future__ import annotations
 
@@ -23,6 +26,7 @@ from vector.scene import Scene
 
 INSIDE = 0.85
 SAME_COLOUR = 0.1  # RGB distance
+BESIDE = 0.3  # share of a shape's shown edge that touches an object it is a piece of
 
 
 def path_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None, role: str | None = "structure") -> int:
@@ -47,7 +51,8 @@ def object_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None,
     masks = scene_masks(scene) if masks is None else masks
     front = path_at(scene, x, y, masks=masks, role=None)
     anchor = path_at(scene, x, y, masks=masks)
-    return _shown_object(front, anchor, lambda index: select_object(scene, index, inside, masks, nested))
+    shown = front_most(masks)
+    return _shown_object(front, anchor, lambda index: select_object(scene, index, inside, masks, nested, shown))
 
 
 def _shown_object(front: int, anchor: int, select) -> list[int]:
@@ -68,7 +73,8 @@ def selector(scene: Scene, inside: float = INSIDE, masks: np.ndarray | None = No
     anchor's object found once however often it is asked for (the lists returned are shared:
     do not change them)."""
     masks = scene_masks(scene) if masks is None else masks
-    return functools.lru_cache(maxsize=None)(lambda index: select_object(scene, index, inside, masks, nested))
+    shown = front_most(masks)
+    return functools.lru_cache(maxsize=None)(lambda index: select_object(scene, index, inside, masks, nested, shown))
 
 
 def object_map(scene: Scene, masks: np.ndarray | None = None, inside: float = INSIDE,
@@ -83,16 +89,8 @@ def object_map(scene: Scene, masks: np.ndarray | None = None, inside: float = IN
     if not len(masks):
         return labels, []
 
-    def front_most(which: np.ndarray) -> np.ndarray:
-        """The front-most path among ``which`` (boolean (P,)) at each pixel, -1 where none."""
-        index = np.flatnonzero(which)
-        if not len(index):
-            return np.full((height, width), -1)
-        covered = masks[index]
-        return np.where(covered.any(0), index[len(index) - 1 - np.argmax(covered[::-1], axis=0)], -1)
-
-    front = front_most(np.ones(len(scene), bool))
-    anchor = front_most(np.array([path.role == "structure" for path in scene.paths]))
+    front = front_most(masks)
+    anchor = front_most(masks, np.array([path.role == "structure" for path in scene.paths]))
     select = selector(scene, inside, masks) if select is None else select
     objects: dict[tuple, int] = {}  # each object (its path indices) -> its label
     pairs, where = np.unique(np.stack([front.ravel(), anchor.ravel()], 1), axis=0, return_inverse=True)
@@ -105,12 +103,72 @@ def object_map(scene: Scene, masks: np.ndarray | None = None, inside: float = IN
     return labels, [list(chosen) for chosen in objects]
 
 
+def front_most(masks: np.ndarray, which: np.ndarray | None = None) -> np.ndarray:
+    """The index of the front-most path among ``which`` (boolean (P,), None: all) covering
+    each pixel of the boolean (P, H, W) ``masks``: (H, W) int, -1 where none does."""
+    index = np.arange(len(masks)) if which is None else np.flatnonzero(which)
+    if not len(index):
+        return np.full(masks.shape[1:], -1)
+    covered = masks[index]
+    return np.where(covered.any(0), index[len(index) - 1 - np.argmax(covered[::-1], axis=0)], -1)
+
+
 def select_object(scene: Scene, anchor: int, inside: float = INSIDE, masks: np.ndarray | None = None,
-                  nested: bool = False) -> list[int]:
+                  nested: bool = False, front: np.ndarray | None = None) -> list[int]:
     """Indices of the object anchored at path ``anchor``, back to front: it and every path in
     front of it lying at least ``inside`` of its area within the anchor's coverage, except
-    (unless ``nested``) the structure paths of another colour there and what lies inside them."""
+    (unless ``nested``) the structure paths of another colour there and what lies inside them;
+    with the objects of the smaller structure paths of its colour beside it (``BESIDE``).
+    ``front``: ``front_most(masks)``, when the caller has it."""
     masks = scene_masks(scene) if masks is None else masks
+    chosen = _contained(scene, anchor, inside, masks, nested)
+    if scene.paths[anchor].role != "structure":
+        return chosen
+    front = front_most(masks) if front is None else front
+    return _with_pieces_beside(scene, chosen, masks, front, lambda index: _contained(scene, index, inside, masks, nested))
+
+
+def _with_pieces_beside(scene: Scene, chosen: list[int], masks: np.ndarray, front: np.ndarray, select) -> list[int]:
+    """``chosen`` with the objects (``select(index)``) of every structure path of its
+    anchor's colour, smaller than the anchor, whose shown pixels touch (4-neighbours) the
+    pixels the object shows on at least ``BESIDE`` of their edge; until none is left, so a
+    piece beside a piece joins too. Back to front."""
+    from scipy import ndimage
+
+    anchor = chosen[0]
+    colour, area = scene.paths[anchor].fill[:3], masks[anchor].sum()
+    candidates = [index for index, path in enumerate(scene.paths)
+                  if index not in chosen and path.role == "structure" and masks[index].sum() < area
+                  and float(torch.linalg.vector_norm(path.fill[:3] - colour)) <= SAME_COLOUR]
+    found = set(chosen)
+    boxes = {index: _box(masks[index]) for index in candidates}
+    while candidates:
+        reach = ndimage.binary_dilation(np.isin(front, list(found)))
+        joined = []
+        for index in candidates:
+            shown = front[boxes[index]] == index
+            edge = shown & ~ndimage.binary_erosion(shown)
+            if edge.any() and (edge & reach[boxes[index]]).sum() >= BESIDE * edge.sum():
+                joined.append(index)
+        if not joined:
+            break
+        for index in joined:
+            found.update(select(index))
+        candidates = [index for index in candidates if index not in found]
+    return sorted(found)
+
+
+def _box(mask: np.ndarray) -> tuple[slice, slice]:
+    """The bounding box of a boolean (H, W) mask with a pixel to spare on each side (clipped
+    to the canvas), so that an erosion inside it sees the mask's whole edge."""
+    rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+    if not len(rows):
+        return slice(0, 0), slice(0, 0)
+    return slice(max(rows[0] - 1, 0), rows[-1] + 2), slice(max(cols[0] - 1, 0), cols[-1] + 2)
+
+
+def _contained(scene: Scene, anchor: int, inside: float, masks: np.ndarray, nested: bool) -> list[int]:
+    """``select_object`` without the pieces beside the anchor."""
     region = masks[anchor]
     colour = scene.paths[anchor].fill[:3]
     chosen, inner = [anchor], []  # inner: the nested objects' structure paths
