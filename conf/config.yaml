@@ -6,7 +6,7 @@ defaults:
   - color: dominant
   - evaluation/segmenter: coarse   # the VeC reference masks: coarse | nested | sam
   - _self_
-  - preset: null          # a named set of the settings below: compact (the fewest paths for flat artwork); after _self_, so it wins
+  - preset: null          # a named set of the settings below: compact (the fewest paths for flat artwork), paper (the paper as written, no addition of this project); after _self_, so it wins
 
 input: null            # an image (a raster or an SVG), a folder or a glob (a batch: one run folder each, summary.csv); null = the bundled sample (data/astronaut.png)
 num_paths: 128         # N: the total path budget of the SVG

@@ -7,7 +7,7 @@ from hydra import initialize_config_dir
 from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
-from conftest import REPO
+from conftest import FAST, REPO, run_pipeline
 from layervec.api import compose
 from pipeline import UserError
 
@@ -75,3 +75,27 @@ def test_the_compact_preset_sets_its_keys_and_the_command_line_still_wins():
     assert default.visual.min_region_area_flat is None
     assert compose(["preset=compact", "refit.iterations=60"]).refit.iterations == 60
     assert compact.visual.lr_points == default.visual.lr_points
+
+
+def test_the_paper_preset_turns_every_addition_off_and_the_command_line_still_wins():
+    paper, default = compose(["preset=paper"]), compose([])
+    # Each key the preset sets is a key of the config (a misspelt one would add a key no
+    # stage reads) and takes its value there.
+    written = OmegaConf.load(CONF / "preset" / "paper.yaml")
+    leaves = [(f"{group}.{key}", value) for group, node in written.items() if group != "defaults"
+              for key, value in node.items()]
+    assert all(OmegaConf.select(default, path, default="missing") != "missing" for path, _ in leaves)
+    assert all(OmegaConf.select(paper, path) == value for path, value in leaves)
+    changed = {path for path, value in leaves if OmegaConf.select(default, path) != value}
+    assert {"init_paths.outline", "init_paths.epsilon", "refit.iterations", "visual.clear_weight",
+            "layer_masks.plain_background", "visual.final_cleanup"} <= changed
+    assert paper.simplifier._target_.endswith("L0Simplifier") and paper.segmenter._target_.endswith("FelzenszwalbSegmenter")
+    chosen = compose(["preset=paper", "simplifier=gaussian", "init_paths.epsilon=3"])
+    assert chosen.simplifier._target_.endswith("GaussianSimplifier") and chosen.init_paths.epsilon == 3
+
+
+def test_the_paper_preset_runs_end_to_end(tmp_path, image_file):
+    metrics = run_pipeline(tmp_path / "run", tmp_path / "cache", "preset=paper", f"input={image_file}", *FAST, "num_paths=16")
+    assert 1 <= metrics["num_structure_paths"] <= 8 and metrics["num_paths"] <= 16  # at most N/2 structure paths
+    assert (tmp_path / "run" / "final.svg").is_file()
+
