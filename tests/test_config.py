@@ -98,4 +98,3 @@ def test_the_paper_preset_runs_end_to_end(tmp_path, image_file):
     metrics = run_pipeline(tmp_path / "run", tmp_path / "cache", "preset=paper", f"input={image_file}", *FAST, "num_paths=16")
     assert 1 <= metrics["num_structure_paths"] <= 8 and metrics["num_paths"] <= 16  # at most N/2 structure paths
     assert (tmp_path / "run" / "final.svg").is_file()
-
