@@ -8,8 +8,10 @@
 
 Points are in the SVG's pixel coordinates. The object is the front-most structure path
 under the point (or the path ``--id``) and every path in front of it lying at least 85 %
-inside it; where no path covers the point, the background layer (``select`` prints
-``background``, ``recolor`` recolours it). Edits keep the layer groups and the path ids.
+inside it, less the objects nested in it and with the smaller shapes of its colour beside
+it (the rules of ``vector.edit``); where no path covers the point, the background layer
+(``select`` prints ``background``, ``recolor`` recolours it). Edits keep the layer groups
+and the path ids.
 Errors: one line, status 2.
 """
 from __future__ import annotations
