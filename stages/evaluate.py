@@ -174,16 +174,17 @@ def selection_figures(scene, objects: np.ndarray, visible: np.ndarray, backgroun
     import torch
 
     from stages.masks import iou
-    from vector.edit import object_at
+    from vector.edit import object_at, selector
     from vector.raster import render_scene, scene_masks
 
     masks = scene_masks(scene, rule)
+    select = selector(scene, masks=masks)  # each object found once, whichever click asks for it
     rows = []
     for index, (full, seen) in enumerate(zip(objects, visible)):
         point = click_point(seen) if full.sum() >= min_share * full.size else None
         if point is None:
             continue
-        chosen = object_at(scene, *point, masks=masks) if len(scene) else []
+        chosen = object_at(scene, *point, masks=masks, select=select) if len(scene) else []
         union = masks[chosen].any(0) if chosen else np.zeros_like(full)
         # Two renders with the selection in black and in white: a pixel changes when the
         # selection shows there, whatever colour it had before.

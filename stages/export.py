@@ -199,7 +199,7 @@ class ExportSvg(Stage):
     def run(self, scene: dict, image: dict) -> dict:
         import torch
 
-        from vector.edit import object_map, same_fill, selector
+        from vector.edit import front_most, object_map, same_fill, selector
         from vector.raster import render_layers, render_scene, scene_masks
         from vector.scene import Scene
         from vector.svg import from_svg
@@ -210,8 +210,9 @@ class ExportSvg(Stage):
             final = render_scene(back, background, self.fill_rule).numpy()
             upto = np.stack([r.numpy() for r in render_layers(back, background, self.fill_rule)] or [final])
         masks = scene_masks(back, self.fill_rule)
-        select = selector(back, masks=masks)  # one search per anchor, for both the objects and their fills
-        labels, objects = object_map(back, masks, select=select)
+        front = front_most(masks)
+        select = selector(back, masks=masks, front=front)  # one search per anchor, for both the objects and their fills
+        labels, objects = object_map(back, masks, select=select, front=front)
         roles = [p.role for p in back.paths]
         # A plain image is its background alone: one frame, of no path.
         counts = [sum(p.layer <= layer for p in back.paths) for layer in back.layers()] or [0]

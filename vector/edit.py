@@ -42,17 +42,18 @@ def path_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None, r
 
 
 def object_at(scene: Scene, x: float, y: float, masks: np.ndarray | None = None, inside: float = INSIDE,
-              nested: bool = False) -> list[int]:
+              nested: bool = False, select=None) -> list[int]:
     """The object of the path that pixel (x, y) shows: the object anchored at the front-most
     structure path there when that path or one of its object's paths is what shows; else (a
     detail straddling the object's border shows there, or the scene has no structure paths:
     other tools' SVGs) the object anchored at the front-most path of any role. [] where no
-    path covers the point."""
+    path covers the point. ``select``: a ``selector`` of the scene (with the same ``inside``
+    and ``nested``), for a caller that asks at many points."""
     masks = scene_masks(scene) if masks is None else masks
     front = path_at(scene, x, y, masks=masks, role=None)
     anchor = path_at(scene, x, y, masks=masks)
-    shown = front_most(masks)
-    return _shown_object(front, anchor, lambda index: select_object(scene, index, inside, masks, nested, shown))
+    select = selector(scene, inside, masks, nested) if select is None else select
+    return _shown_object(front, anchor, select)
 
 
 def _shown_object(front: int, anchor: int, select) -> list[int]:
@@ -68,30 +69,32 @@ def _shown_object(front: int, anchor: int, select) -> list[int]:
     return select(front)
 
 
-def selector(scene: Scene, inside: float = INSIDE, masks: np.ndarray | None = None, nested: bool = False):
+def selector(scene: Scene, inside: float = INSIDE, masks: np.ndarray | None = None, nested: bool = False,
+             front: np.ndarray | None = None):
     """``select_object`` for ``scene`` as a function of the anchor's index alone, each
     anchor's object found once however often it is asked for (the lists returned are shared:
-    do not change them)."""
+    do not change them). ``front``: ``front_most(masks)``, when the caller has it."""
     masks = scene_masks(scene) if masks is None else masks
-    shown = front_most(masks)
+    shown = front_most(masks) if front is None else front
     return functools.lru_cache(maxsize=None)(lambda index: select_object(scene, index, inside, masks, nested, shown))
 
 
 def object_map(scene: Scene, masks: np.ndarray | None = None, inside: float = INSIDE,
-               select=None) -> tuple[np.ndarray, list[list[int]]]:
+               select=None, front: np.ndarray | None = None) -> tuple[np.ndarray, list[list[int]]]:
     """What ``object_at`` gives at every pixel at once: (labels (H, W) int32, the index of
     the pixel's object in ``objects`` or -1 where no path covers it; ``objects``, each a
     list of path indices, back to front). Each object is selected once, however many
-    pixels show it; ``select``: a ``selector`` of the scene to share with other calls."""
+    pixels show it; ``select``: a ``selector`` of the scene to share with other calls;
+    ``front``: ``front_most(masks)``, when the caller has it."""
     masks = scene_masks(scene) if masks is None else masks
     height, width = masks.shape[1:] if len(masks) else (scene.height, scene.width)
     labels = np.full((height, width), -1, np.int32)
     if not len(masks):
         return labels, []
 
-    front = front_most(masks)
+    front = front_most(masks) if front is None else front
     anchor = front_most(masks, np.array([path.role == "structure" for path in scene.paths]))
-    select = selector(scene, inside, masks) if select is None else select
+    select = selector(scene, inside, masks, front=front) if select is None else select
     objects: dict[tuple, int] = {}  # each object (its path indices) -> its label
     pairs, where = np.unique(np.stack([front.ravel(), anchor.ravel()], 1), axis=0, return_inverse=True)
     ids = np.full(len(pairs), -1, np.int32)
