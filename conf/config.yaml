@@ -113,6 +113,7 @@ visual:
   betas: [0.9, 0.9]
   eps: 1.0e-6
   clear_weight: 1.0         # on a transparent input, the weight of what the paths hide of its fully clear pixels: a white path spilling there shows on a coloured page (0 = the paper)
+  grow_distance: 32.0       # px at 512: each new path's error region first takes in the error of its connected part within this distance, up to the next new region's: a thin stroke that falls in many error bins starts as one path, not specks (0 = off, the paper)
   contain_weight: 0.0       # > 0: also penalise the share of each visual path outside its segment of the input (not in the paper)
   contain_in: segment       # ... segment: the input's level-0 segments | structure: the structure paths' shapes
   split_at_objects: false   # error regions stop at the structure paths' borders, so a new path starts inside one object

@@ -150,6 +150,32 @@ def error_regions(error: np.ndarray, bins: int, count: int, min_area: float,
     return [labels == found[k] for k in order]
 
 
+def grow_regions(regions: list[np.ndarray], error_parts: np.ndarray, distance: float = np.inf) -> list[np.ndarray]:
+    """The ``regions`` (boolean (H, W) each, disjoint) grown over the error left around
+    them: every pixel of a connected part of ``error_parts`` ((H, W), non-zero where there
+    is error; parts of different values never join) within ``distance`` px of a region in
+    that part goes to the nearest of them. A part with no region stays unclaimed."""
+    from scipy import ndimage
+    from skimage.measure import label
+
+    if not regions:
+        return regions
+    parts = label(error_parts, background=0, connectivity=1)
+    seeds = np.zeros(parts.shape, np.int32)
+    for k, region in enumerate(regions):
+        seeds[region] = k + 1
+    claimed = np.zeros(parts.shape, np.int32)
+    boxes = ndimage.find_objects(parts)
+    for part in np.unique(parts[(seeds > 0) & (parts > 0)]):
+        box = boxes[part - 1]
+        inside = parts[box] == part
+        local = np.where(inside, seeds[box], 0)
+        far, (rows, cols) = ndimage.distance_transform_edt(local == 0, return_indices=True)
+        reached = inside & (far <= distance)
+        claimed[box][reached] = local[rows, cols][reached]
+    return [claimed == k + 1 for k in range(len(regions))]
+
+
 def error_segments(render: np.ndarray, target: np.ndarray, count: int, most_threshold: float) -> tuple[list[np.ndarray], float]:
     """SGLIVE's gradient-aware segmentation of the error: the ``count`` segments of most
     error, as boolean (H, W) masks, largest summed error first, and the error threshold used.
@@ -232,7 +258,7 @@ class VisualRefinement(Stage):
                  plateau_window: int = 10, skip_after_idle: float = 0.0, final_cleanup: str = "none",
                  patch_threshold: float | None = None, final_cleanup_tolerance: float | None = None,
                  keep_best: bool = False, random_positions: bool = False, init_regions: str = "bins",
-                 segment_weight: float | None = None, clear_weight: float = 0.0, seed: int = 0, device: str = "cpu", filter_radius: float | None = None, filter_radius_photo: float | None = None):
+                 segment_weight: float | None = None, clear_weight: float = 0.0, grow_distance: float = 0.0, seed: int = 0, device: str = "cpu", filter_radius: float | None = None, filter_radius_photo: float | None = None):
         self.keep_best = check_flag(keep_best, "visual.keep_best")
         self.random_positions, self.seed = check_flag(random_positions, "visual.random_positions"), check_seed(seed, "visual.seed")
         self._rng = None  # random_positions' generator, seeded anew by run()
@@ -293,6 +319,10 @@ class VisualRefinement(Stage):
         if not clear_weight >= 0:
             raise UserError(f"visual.clear_weight must be >= 0, got {clear_weight!r}")
         self.clear_weight = float(clear_weight)
+        if isinstance(grow_distance, bool) or not isinstance(grow_distance, (int, float)) \
+                or not 0 <= grow_distance < float("inf"):
+            raise UserError(f"visual.grow_distance must be a number >= 0 (px at 512), got {grow_distance!r}")
+        self.grow_distance = float(grow_distance)
         self._clear = None  # a transparent input's fully clear pixels, 1.0 (H, W), set by run() where clear_weight counts
         self.udf_distance = None if udf_distance is None else float(udf_distance)
         self.xing_weight, self.contain_weight = float(xing_weight), float(contain_weight)
@@ -345,6 +375,9 @@ class VisualRefinement(Stage):
             least = self.min_region_area_flat if self._flat and self.min_region_area_flat is not None else self.min_region_area
             regions = error_regions(error, self.bins, count, least * self._scale, owner)
         regions = regions[:max(1, int(share * len(regions)))]
+        if self.grow_distance and self.init_regions == "bins":
+            regions = grow_regions(regions, np.where(error > 0, 1 if owner is None else owner + 1, 0),
+                                   self.grow_distance * self._scale)
         self._queried = np.zeros(render.shape[:2], bool)  # this round's: SGLIVE segments anew each block
         for region in regions:
             self._queried |= region

@@ -88,7 +88,7 @@ def test_the_paper_preset_turns_every_addition_off_and_the_command_line_still_wi
     assert all(OmegaConf.select(paper, path) == value for path, value in leaves)
     changed = {path for path, value in leaves if OmegaConf.select(default, path) != value}
     assert {"init_paths.outline", "init_paths.epsilon", "refit.iterations", "visual.clear_weight",
-            "layer_masks.plain_background", "visual.final_cleanup"} <= changed
+            "layer_masks.plain_background", "visual.final_cleanup", "visual.grow_distance"} <= changed
     assert paper.simplifier._target_.endswith("L0Simplifier") and paper.segmenter._target_.endswith("FelzenszwalbSegmenter")
     chosen = compose(["preset=paper", "simplifier=gaussian", "init_paths.epsilon=3"])
     assert chosen.simplifier._target_.endswith("GaussianSimplifier") and chosen.init_paths.epsilon == 3

@@ -14,7 +14,7 @@ from PIL import Image
 from conftest import FAST, run_cli, run_pipeline
 from pipeline.cache import Cache
 from shapes import square
-from stages.visual import VisualRefinement, boundary_weight, error_regions, error_segments
+from stages.visual import VisualRefinement, boundary_weight, error_regions, error_segments, grow_regions
 from vector.scene import Scene
 
 SVG = "{http://www.w3.org/2000/svg}"
@@ -61,6 +61,40 @@ def test_error_regions_of_touching_bins_stay_apart_and_ties_go_to_the_lower_bin(
     assert [int(r.sum()) for r in regions] == [16, 16, 4, 3, 1]
     assert regions[0][0, 4] and regions[1][0, 0]  # the tie: the low bin first
     assert not (regions[0] & regions[1]).any()
+
+
+def test_grown_regions_share_out_the_error_part_they_lie_in_and_no_other():
+    error = np.zeros((16, 40))
+    error[4, 0:40] = np.tile([0.2, 0.5, 0.8, 0.35], 10)  # a line whose error changes pixel by pixel
+    error[12:14, 0:4] = 0.5                               # an error part apart from it
+    seeds = [np.zeros((16, 40), bool) for _ in range(2)]
+    seeds[0][4, 5], seeds[1][4, 30] = True, True          # two 1 px regions on the line
+    grown = grow_regions(seeds, error > 0)
+    assert [int(r.sum()) for r in grown] == [18, 22]      # the line, cut halfway between them
+    assert grown[0][4, 0:18].all() and grown[1][4, 18:40].all()
+    assert not (grown[0] | grown[1])[12:14].any()         # the part without a region stays unclaimed
+    owners = np.where(error > 0, 1, 0)
+    owners[4, 10:40] = 2                                  # the line shows two objects: each keeps its own
+    split = grow_regions(seeds, owners)
+    assert [int(r.sum()) for r in split] == [10, 30]
+
+
+@pytest.mark.parametrize("grow, covered", [(0.0, (0.0, 0.5)), (512.0, (0.9, 1.0))])
+def test_a_new_path_grown_over_a_thin_line_starts_on_all_of_it(grow, covered):
+    from vector.raster import scene_masks
+
+    image = np.full((64, 64, 3), 0.9, np.float32)
+    line = np.zeros((64, 64), bool)
+    line[30:32, 8:56] = True
+    # An anti-aliased stroke: its shade changes along it, so its error falls in many bins.
+    image[line] = (np.tile([0.1, 0.3, 0.5, 0.2], 24)[:, None] * np.ones(3))
+    stage = refinement(grow_distance=grow)
+    stage._plain, stage._flat = None, True
+    scene = simple_scene()
+    stage.add_paths(scene, 1, image, image)
+    drawn = scene_masks(scene)[1]
+    share = (drawn & line).sum() / line.sum()
+    assert covered[0] <= share <= covered[1]
 
 
 def test_live_circles_start_inside_a_non_convex_region():

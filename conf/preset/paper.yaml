@@ -37,6 +37,7 @@ visual:
   contain_weight: 0
   split_at_objects: false
   min_region_area_flat: null
+  grow_distance: 0               # each path starts on its error region alone
   plateau_tolerance: 0
 polish:
   iterations: 0
