@@ -376,6 +376,9 @@ class VisualRefinement(Stage):
             regions = error_regions(error, self.bins, count, least * self._scale, owner)
         regions = regions[:max(1, int(share * len(regions)))]
         if self.grow_distance and self.init_regions == "bins":
+            # A thin anti-aliased stroke changes shade pixel by pixel, so its error falls in
+            # many bins: grown, the round's regions share it out, instead of each new path
+            # starting as a dot on a few of its pixels.
             regions = grow_regions(regions, np.where(error > 0, 1 if owner is None else owner + 1, 0),
                                    self.grow_distance * self._scale)
         self._queried = np.zeros(render.shape[:2], bool)  # this round's: SGLIVE segments anew each block
