@@ -347,7 +347,8 @@ class VisualRefinement(Stage):
     def add_paths(self, scene: Scene, count: int, image: np.ndarray, quantised: np.ndarray, share: float = 1.0) -> int:
         """Add paths at the largest error regions (with ``init_regions: segments``, SGLIVE's
         segments of most error): ``share`` of the ``count`` largest (of all of them when they
-        are fewer), at least one; return how many were added."""
+        are fewer), at least one, each grown over the error within ``grow_distance`` of it
+        (``grow_regions``); return how many were added."""
         from vector.raster import scene_masks
 
         render = self._render(scene).cpu().numpy()
